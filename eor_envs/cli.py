@@ -1,0 +1,56 @@
+"""The `eor` command. Each subcommand lives in its own module exposing `add_parser(subparsers)`;
+modules are imported only when their command is used, so `eor --help` stays fast and the agents
+(torch) are never imported for environment-only commands."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# command -> module defining add_parser(subparsers); the parser's `func(args)` runs the command.
+COMMANDS = {
+    "reproduce": "agents.reproduce",
+    "train": "agents.train_cli",
+    "datasets": "eor_envs.data.cli",
+    "evaluate": "eor_envs.evaluation",
+    "submit": "eor_envs.leaderboard",
+    "leaderboard": "eor_envs.leaderboard",
+    "model": "eor_envs.learned.cli",
+}
+
+
+def build_parser(argv: list[str]) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="eor", description="The edge-of-reach benchmark.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    wanted = argv[0] if argv and not argv[0].startswith("-") else None
+    loaded = set()
+    for command, module in COMMANDS.items():
+        if wanted is not None and command != wanted:
+            sub.add_parser(command, help=f"(see `eor {command} --help`)")
+            continue
+        if module in loaded:
+            continue
+        try:
+            mod = importlib.import_module(module)
+        except ModuleNotFoundError as err:
+            if err.name is None or not module.startswith(err.name):
+                raise
+            continue  # that part of eor is not installed in this checkout
+        mod.add_parser(sub)
+        loaded.add(module)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    parser = build_parser(argv)
+    args = parser.parse_args(argv)
+    if getattr(args, "func", None) is None:
+        parser.print_help()
+        return 0 if args.command is None else 2
+    return int(args.func(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

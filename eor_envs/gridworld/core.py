@@ -1,0 +1,135 @@
+"""Pure batched NumPy core of the continuous 2D grid world (section 5 of the RAVL paper).
+
+Everything here is a function of explicit arrays and a frozen :class:`GridWorldParams`; the
+single env, the vector env and the truncated-rollout env are thin shells over these functions
+(brax/jumanji style), so they cannot drift apart.
+
+Semantics (paper section 5.1):
+  * state s = (x, y) in R^2, unbounded; action a = (dx, dy); s' = s + clip(a, -1, 1).
+    Actions outside [-1, 1]^2 are clipped per axis (not rejected); NaN/inf raise ValueError.
+  * reward R(s, a) = exp(-0.5 ||s - g||^2) with g = (4, 8), evaluated at the state s in which
+    the action is taken (so it does not depend on a).
+  * start distribution mu0 = U([-2, 2]^2); evaluation horizon H = 30 (truncation only).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+STATE_DIM = 2
+ACTION_DIM = 2
+
+
+@dataclass(frozen=True)
+class GridWorldParams:
+    """Parameters of the grid world; the defaults are the paper's."""
+
+    goal: tuple[float, float] = (4.0, 8.0)
+    start_low: tuple[float, float] = (-2.0, -2.0)
+    start_high: tuple[float, float] = (2.0, 2.0)
+    max_step: float = 1.0  # per-axis action bound
+    horizon: int = 30  # evaluation horizon H
+    gamma: float = 0.99
+    goal_array: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        if self.max_step <= 0 or self.horizon < 1 or not 0.0 <= self.gamma < 1.0:
+            raise ValueError(f"invalid GridWorldParams: {self}")
+        if np.any(np.asarray(self.start_low) > np.asarray(self.start_high)):
+            raise ValueError(f"start_low {self.start_low} must be <= start_high {self.start_high}")
+        object.__setattr__(self, "goal_array", np.asarray(self.goal, dtype=np.float64))
+
+
+DEFAULT_PARAMS = GridWorldParams()
+
+
+def validate_actions(actions, num: int | None = None) -> np.ndarray:
+    """Return `actions` as a float64 array of shape [num, 2]; raise ValueError on bad input."""
+    a = np.asarray(actions, dtype=np.float64)
+    expected = f"[{num if num is not None else 'n'}, {ACTION_DIM}]"
+    if a.ndim != 2 or a.shape[1] != ACTION_DIM or (num is not None and a.shape[0] != num):
+        raise ValueError(f"actions must have shape {expected}, got {a.shape}")
+    if not np.isfinite(a).all():
+        bad = np.argwhere(~np.isfinite(a))[0]
+        raise ValueError(f"actions must be finite; got {a[tuple(bad)]} at index {tuple(bad)}")
+    return a
+
+
+def validate_states(states, num: int | None = None) -> np.ndarray:
+    """Return `states` as a float64 array of shape [num, 2]; raise ValueError on bad input."""
+    s = np.asarray(states, dtype=np.float64)
+    expected = f"[{num if num is not None else 'n'}, {STATE_DIM}]"
+    if s.ndim != 2 or s.shape[1] != STATE_DIM or (num is not None and s.shape[0] != num):
+        raise ValueError(f"states must have shape {expected}, got {s.shape}")
+    if not np.isfinite(s).all():
+        raise ValueError("states must be finite")
+    return s
+
+
+def step(states: np.ndarray, actions: np.ndarray, params: GridWorldParams = DEFAULT_PARAMS,
+         out: np.ndarray | None = None) -> np.ndarray:
+    """s' = s + clip(a, -max_step, max_step). states, actions: [n, 2] float64 -> [n, 2]."""
+    out = np.clip(actions, -params.max_step, params.max_step, out=out)
+    return np.add(states, out, out=out)
+
+
+def reward(states: np.ndarray, params: GridWorldParams = DEFAULT_PARAMS) -> np.ndarray:
+    """R(s, .) = exp(-0.5 ||s - g||^2). states: [..., 2] -> [...]."""
+    d = states - params.goal_array
+    d *= d
+    r = d.sum(axis=-1)
+    r *= -0.5
+    return np.exp(r, out=r)
+
+
+def sample_starts(rng: np.random.Generator, num: int, params: GridWorldParams = DEFAULT_PARAMS) -> np.ndarray:
+    """num states from mu0 = U([start_low, start_high]). -> [num, 2] float64."""
+    return rng.uniform(params.start_low, params.start_high, size=(num, STATE_DIM))
+
+
+def optimal_actions(states: np.ndarray, params: GridWorldParams = DEFAULT_PARAMS) -> np.ndarray:
+    """The optimal policy in closed form: a* = clip(g - s, -1, 1).
+
+    Each axis moves toward g as fast as allowed, so at every step the state under this policy
+    is componentwise at least as close to g as under any other policy; the reward decreases in
+    the distance, hence this policy maximises every step's reward and so any (discounted) return.
+    """
+    return np.clip(params.goal_array - states, -params.max_step, params.max_step)
+
+
+# ----------------------------------------------------------------------------- reach sets
+def reach_box(t: int, params: GridWorldParams = DEFAULT_PARAMS) -> tuple[np.ndarray, np.ndarray]:
+    """Closed box of states reachable at exactly step t from the start box (per-axis bound max_step).
+
+    With |a_i| <= max_step and zero actions allowed, the reachable set at step t is the start box
+    grown by t * max_step on every side, and these sets are nested in t.
+    """
+    if t < 0:
+        raise ValueError(f"step t must be >= 0, got {t}")
+    grow = t * params.max_step
+    return np.asarray(params.start_low) - grow, np.asarray(params.start_high) + grow
+
+
+def reachable_at(states: np.ndarray, t: int, params: GridWorldParams = DEFAULT_PARAMS) -> np.ndarray:
+    """True where a state is reachable at step t by some policy. states: [..., 2] -> [...] bool."""
+    low, high = reach_box(t, params)
+    return np.all((states >= low) & (states <= high), axis=-1)
+
+
+def edge_of_reach(states: np.ndarray, k: int, params: GridWorldParams = DEFAULT_PARAMS) -> np.ndarray:
+    """Exact edge-of-reach test (Definition 1) for k-step rollouts from the start box.
+
+    True exactly for states reachable at step k but at no step 0..k-1. Because the reach sets are
+    nested boxes this is `in box(k) and not in box(k-1)`; for mu0 = U([-2,2]^2) and k = 10 it is
+    11 < ||s||_inf <= 12. Departure: the paper's definition excludes only steps 1..k-1; we also
+    exclude step 0 (the start support), which matters only for k = 1, where start states are
+    inputs s_0 of the critic and so are not "never updated". states: [..., 2] -> [...] bool.
+    """
+    if k < 1:
+        raise ValueError(f"rollout length k must be >= 1, got {k}")
+    # Distance outside the start box per axis; reachable at t iff every axis is within t*max_step.
+    low, high = np.asarray(params.start_low), np.asarray(params.start_high)
+    excess = np.maximum(np.maximum(low - states, states - high), 0.0).max(axis=-1)
+    return (excess > (k - 1) * params.max_step) & (excess <= k * params.max_step)

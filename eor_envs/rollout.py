@@ -1,0 +1,210 @@
+"""Truncated-horizon rollouts: the one mechanism every eor dynamics plugs into.
+
+Offline model-based RL collects k-step rollouts from a fixed set of start states (mu0 or the
+states of a dataset) in some dynamics (the true grid world, the true MuJoCo simulator, a learned
+ensemble). This module holds that loop once:
+
+* :class:`BatchedDynamics` — the protocol a dynamics implements: pure batched `step` over
+  explicit states, `observe` (state -> observation), action validation, and optionally exact
+  edge-of-reach labels.
+* start-state samplers — :class:`BoxStarts` (a uniform box such as mu0) and :class:`ArrayStarts`
+  (uniform draws from a fixed array of states, e.g. a dataset's).
+* :class:`TruncatedRolloutVectorEnv` — a Gymnasium `VectorEnv` running `num_envs` rollouts of
+  length k in lockstep, autoreset disabled; :class:`SingleRolloutEnv` is the one-env shell.
+
+Semantics of `TruncatedRolloutVectorEnv`:
+  * `reset(seed=..., options=None)` draws `num_envs` start states from the sampler (seeded by
+    `seed`); `options` may carry explicit start states in the dynamics' format (grid world:
+    `{"states": [n, 2]}`; MuJoCo: `{"qpos": ..., "qvel": ...}`) and/or `"reset_mask"` ([n] bool,
+    Gymnasium's convention for autoreset-disabled vector envs) to reset only some envs.
+  * `step(actions)` advances every running env by one step. `info["rollout_step"]` is t, the
+    number of steps taken so far in that env's rollout (1..k). After k steps every env is
+    truncated. A terminated (or truncated) env stays done: further steps leave its observation
+    unchanged, give reward 0 and repeat its done flags, until it is reset.
+  * `info["edge_of_reach"]` flags next states that are edge-of-reach with respect to the env's
+    own start sampler and k, where the dynamics can decide it exactly (grid world).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol, runtime_checkable
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+
+@runtime_checkable
+class BatchedDynamics(Protocol):
+    """What a dynamics provides to the rollout env. All arrays are batched on axis 0."""
+
+    single_observation_space: gym.spaces.Box
+    single_action_space: gym.spaces.Box
+
+    def validate_actions(self, actions: Any, num: int) -> np.ndarray:
+        """Return actions as an [num, act_dim] array or raise ValueError naming the expected shape."""
+
+    def states_from_options(self, options: dict, num: int) -> np.ndarray | None:
+        """Explicit start states from `reset(options=...)`, or None when options carry none."""
+
+    def observe(self, states: np.ndarray) -> np.ndarray:
+        """Observations [n, obs_dim] of full states [n, state_dim]."""
+
+    def step(self, states: np.ndarray, actions: np.ndarray, rng: np.random.Generator
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """(next_states [n, ds], rewards [n], terminated [n] bool, info of [n, ...] arrays)."""
+
+    def edge_of_reach(self, next_states: np.ndarray, k: int, starts: StartStates) -> np.ndarray | None:
+        """Exact edge-of-reach labels [n] bool of next states, or None where unknown."""
+
+
+class StartStates(Protocol):
+    """A start-state distribution: `sample(rng, num) -> states [num, state_dim]`."""
+
+    def sample(self, rng: np.random.Generator, num: int) -> np.ndarray: ...
+
+
+class BoxStarts:
+    """Uniform start states in the box [low, high] (the grid world's mu0 = U([-2, 2]^2))."""
+
+    def __init__(self, low, high):
+        self.low = np.asarray(low, dtype=np.float64)
+        self.high = np.asarray(high, dtype=np.float64)
+        if self.low.shape != self.high.shape or np.any(self.low > self.high):
+            raise ValueError(f"invalid start box: low={self.low}, high={self.high}")
+
+    def sample(self, rng: np.random.Generator, num: int) -> np.ndarray:
+        return rng.uniform(self.low, self.high, size=(num, *self.low.shape))
+
+
+class ArrayStarts:
+    """Start states drawn uniformly, with replacement, from a fixed array (e.g. a dataset's states)."""
+
+    def __init__(self, states):
+        self.states = np.asarray(states)
+        if self.states.ndim != 2 or len(self.states) == 0:
+            raise ValueError(f"start states must be a non-empty [n, state_dim] array, got {self.states.shape}")
+
+    def sample(self, rng: np.random.Generator, num: int) -> np.ndarray:
+        return self.states[rng.integers(0, len(self.states), size=num)]
+
+
+class TruncatedRolloutVectorEnv(VectorEnv):
+    """`num_envs` k-step rollouts in lockstep over a :class:`BatchedDynamics` (autoreset disabled)."""
+
+    metadata = {"autoreset_mode": AutoresetMode.DISABLED, "render_modes": []}
+
+    def __init__(self, dynamics: BatchedDynamics, starts: StartStates, num_envs: int = 1, rollout_length: int = 10):
+        if int(num_envs) < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        if int(rollout_length) != rollout_length or rollout_length < 1:
+            raise ValueError(f"rollout_length must be an integer >= 1, got {rollout_length}")
+        self.dynamics = dynamics
+        self.starts = starts
+        self.num_envs = int(num_envs)
+        self.rollout_length = int(rollout_length)
+        self.single_observation_space = dynamics.single_observation_space
+        self.single_action_space = dynamics.single_action_space
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._states: np.ndarray | None = None
+        self._obs: np.ndarray | None = None
+        self._t = np.zeros(self.num_envs, dtype=np.int64)
+        self._terminated = np.zeros(self.num_envs, dtype=bool)
+        self._truncated = np.zeros(self.num_envs, dtype=bool)
+        self._np_random = np.random.default_rng()
+
+    @property
+    def states(self) -> np.ndarray:
+        """The current full states [num_envs, state_dim] (read-only view)."""
+        if self._states is None:
+            raise gym.error.ResetNeeded("call reset() before reading states")
+        view = self._states.view()
+        view.flags.writeable = False
+        return view
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)  # seeds self.np_random (Gymnasium's seeding)
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        given = self.dynamics.states_from_options(options, self.num_envs) if options else None
+        if options and given is None:
+            raise ValueError(f"unknown reset options {sorted(options)}")
+        new = given if given is not None else self.starts.sample(self.np_random, self.num_envs)
+        if mask is None or self._states is None:
+            self._states = np.array(new, copy=True)
+            self._t[:] = 0
+            self._terminated[:] = False
+            self._truncated[:] = False
+        else:
+            mask = np.asarray(mask, dtype=bool)
+            if mask.shape != (self.num_envs,):
+                raise ValueError(f"reset_mask must have shape [{self.num_envs}], got {mask.shape}")
+            states = self._states.copy()
+            states[mask] = new[mask]
+            self._states = states
+            self._t[mask] = 0
+            self._terminated[mask] = False
+            self._truncated[mask] = False
+        self._obs = self.dynamics.observe(self._states)
+        return self._obs, {"rollout_step": self._t.copy()}
+
+    def step(self, actions):
+        if self._states is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        actions = self.dynamics.validate_actions(actions, self.num_envs)
+        done = self._terminated | self._truncated
+        if not done.any():  # the common case: one batched call, no masking copies
+            nxt, rew, term, info = self.dynamics.step(self._states, actions, self.np_random)
+            self._t += 1
+        else:
+            run = ~done
+            nxt, rew, term = self._states.copy(), np.zeros(self.num_envs), self._terminated.copy()
+            info = {}
+            if run.any():
+                n_r, r_r, t_r, i_r = self.dynamics.step(self._states[run], actions[run], self.np_random)
+                nxt[run], rew[run], term[run] = n_r, r_r, t_r
+                for key, val in i_r.items():
+                    full = np.zeros((self.num_envs, *val.shape[1:]), dtype=val.dtype)
+                    full[run] = val
+                    info[key] = full
+            self._t[run] += 1
+        self._states = nxt
+        self._terminated = np.asarray(term, dtype=bool)
+        self._truncated = (self._t >= self.rollout_length) & ~self._terminated
+        info["rollout_step"] = self._t.copy()
+        edge = self.dynamics.edge_of_reach(nxt, self.rollout_length, self.starts)
+        if edge is not None:
+            info["edge_of_reach"] = edge
+        self._obs = self.dynamics.observe(nxt)
+        return self._obs, rew, self._terminated.copy(), self._truncated.copy(), info
+
+
+class SingleRolloutEnv(gym.Env):
+    """The single-env form of a rollout env: a :class:`TruncatedRolloutVectorEnv` of one."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, vector_env: TruncatedRolloutVectorEnv):
+        if vector_env.num_envs != 1:
+            raise ValueError("SingleRolloutEnv wraps a vector env with num_envs == 1")
+        self.vector_env = vector_env
+        self.observation_space = vector_env.single_observation_space
+        self.action_space = vector_env.single_action_space
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        opts = None
+        if options:  # single-env options hold one state; the vector env wants a batch of one
+            opts = {k: np.asarray(v)[None] if k != "reset_mask" else v for k, v in options.items()}
+        obs, info = self.vector_env.reset(seed=seed, options=opts)
+        return obs[0], _unbatch(info)
+
+    def step(self, action):
+        obs, rew, term, trunc, info = self.vector_env.step(np.asarray(action)[None])
+        return obs[0], float(rew[0]), bool(term[0]), bool(trunc[0]), _unbatch(info)
+
+
+def _unbatch(info: dict) -> dict:
+    return {k: (v[0].item() if np.ndim(v[0]) == 0 else v[0]) for k, v in info.items()}
