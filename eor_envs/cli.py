@@ -1,4 +1,5 @@
-"""The `eor` command. Each subcommand lives in its own module exposing `add_parser(subparsers)`;
+"""The `eor` command. Each subcommand lives in a module exposing `add_parser(subparsers, command)`,
+which adds that one command with `set_defaults(func=...)`;
 modules are imported only when their command is used, so `eor --help` stays fast and the agents
 (torch) are never imported for environment-only commands."""
 
@@ -8,7 +9,7 @@ import argparse
 import importlib
 import sys
 
-# command -> module defining add_parser(subparsers); the parser's `func(args)` runs the command.
+# command -> module defining add_parser(subparsers, command); `args.func(args)` runs the command.
 COMMANDS = {
     "reproduce": "agents.reproduce",
     "train": "agents.train_cli",
@@ -24,21 +25,17 @@ def build_parser(argv: list[str]) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="eor", description="The edge-of-reach benchmark.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     wanted = argv[0] if argv and not argv[0].startswith("-") else None
-    loaded = set()
     for command, module in COMMANDS.items():
-        if wanted is not None and command != wanted:
+        if wanted is not None and command != wanted:  # only the command being run imports its module
             sub.add_parser(command, help=f"(see `eor {command} --help`)")
-            continue
-        if module in loaded:
             continue
         try:
             mod = importlib.import_module(module)
         except ModuleNotFoundError as err:
             if err.name is None or not module.startswith(err.name):
                 raise
-            continue  # that part of eor is not installed in this checkout
-        mod.add_parser(sub)
-        loaded.add(module)
+            continue  # that part of eor is not in this checkout yet
+        mod.add_parser(sub, command)
     return parser
 
 
