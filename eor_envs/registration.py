@@ -1,19 +1,16 @@
 """Every `gymnasium.register` call of eor: the one list of environment ids.
 
 Importing :mod:`eor_envs` runs this module (Gymnasium 1.x has no plugin entry points).
-Entry points are strings so that registering imports nothing heavy.
+Entry points are strings so that registering imports nothing heavy (no mujoco, no torch).
+One function per family of environments; `register_all` calls them in order.
 """
 
 from __future__ import annotations
 
 import gymnasium as gym
 
-GRIDWORLD_IDS = ("eor/GridWorld-v0", "eor/GridWorldRollout-v0")
 
-
-def register_all() -> None:
-    if "eor/GridWorld-v0" in gym.registry:  # idempotent: a second import must not warn
-        return
+def _register_gridworld() -> None:
     gym.register(
         id="eor/GridWorld-v0",
         entry_point="eor_envs.gridworld.env:GridWorldEnv",
@@ -25,6 +22,22 @@ def register_all() -> None:
         vector_entry_point="eor_envs.gridworld.env:make_rollout_vector_env",
         kwargs={"rollout_length": 10},
     )
+
+
+def _register_mujoco_oracle() -> None:
+    """eor/{Hopper,HalfCheetah,Walker2d}Oracle-v0: k-step rollouts in the true simulator."""
+
+
+def _register_learned_models() -> None:
+    """eor/{Hopper,HalfCheetah,Walker2d}Model-v0: k-step rollouts in a learned ensemble."""
+
+
+def register_all() -> None:
+    if "eor/GridWorld-v0" in gym.registry:  # idempotent: a second call must not re-register
+        return
+    _register_gridworld()
+    _register_mujoco_oracle()
+    _register_learned_models()
 
 
 def registered_ids() -> list[str]:
