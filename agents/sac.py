@@ -1,0 +1,209 @@
+"""Soft actor-critic with an N-critic ensemble and the optional EDAC diversity term.
+
+One module, several algorithms (the paper's table 8):
+  * SAC             num_critics=2,  eta=0   (clipped double-Q)
+  * SAC-N           num_critics=N,  eta=0
+  * EDAC / RAVL     num_critics=N,  eta>0   (RAVL = this learner on model-based rollouts)
+
+Critic target (the paper's Eq. 3, with SAC's entropy term):
+    y = r + gamma (1 - done) [ min_j Q'_j(s', a') - alpha log pi(a'|s') ],   a' ~ pi(.|s')
+A value-patch hook may replace the bracket for some transitions by a given value: a batch that
+carries `patch_mask` (bool [B]) and `patch_value` (float [B]) uses
+    y = r + gamma (1 - done) patch_value   where patch_mask
+(SAC-OraclePatch patches the true value of the current policy at edge-of-reach next states).
+
+Diversity term (An et al. 2021), at the buffer actions a:
+    ES = 1/(N-1) E_{(s,a)} [ sum_{i != j} cos(grad_a Q_i(s,a), grad_a Q_j(s,a)) ]
+added to the critic loss with weight eta. Actor: maximise min_j Q_j(s, a~pi) - alpha log pi.
+Alpha is tuned to the target entropy (-act_dim by default). Defaults follow the paper's table 6.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from .common.networks import CriticEnsemble, TanhGaussianActor
+
+
+@dataclass(frozen=True)
+class SACConfig:
+    obs_dim: int
+    act_dim: int
+    num_critics: int = 2
+    eta: float = 0.0
+    hidden: int = 256
+    layers: int = 3
+    lr: float = 3e-4
+    batch_size: int = 256
+    gamma: float = 0.99
+    tau: float = 0.005
+    target_entropy: float | None = None  # None -> -act_dim
+    device: str = "cpu"
+    init_alpha: float = 1.0
+    max_action: float = 1.0
+    autocast_bf16: bool = False  # bf16 autocast of the forward passes (CPU or CUDA)
+
+    def __post_init__(self):
+        if self.obs_dim < 1 or self.act_dim < 1:
+            raise ValueError(f"obs_dim and act_dim must be >= 1, got {self.obs_dim}, {self.act_dim}")
+        if self.num_critics < 1:
+            raise ValueError(f"num_critics must be >= 1, got {self.num_critics}")
+        if self.eta < 0:
+            raise ValueError(f"eta must be >= 0, got {self.eta}")
+        if self.eta > 0 and self.num_critics < 2:
+            raise ValueError("the diversity term (eta > 0) needs num_critics >= 2")
+        if not 0 <= self.gamma < 1 or not 0 < self.tau <= 1 or self.lr <= 0 or self.batch_size < 1:
+            raise ValueError(f"invalid SACConfig: {self}")
+
+    @property
+    def entropy_target(self) -> float:
+        return -float(self.act_dim) if self.target_entropy is None else float(self.target_entropy)
+
+
+def diversity_term(grads: torch.Tensor) -> torch.Tensor:
+    """EDAC's ensemble similarity: grads [N, B, A] of each critic w.r.t. the action ->
+    1/(N-1) * mean over B of sum_{i != j} cos(g_i, g_j)."""
+    n = grads.shape[0]
+    unit = grads / grads.norm(dim=-1, keepdim=True).clamp_min(1e-10)
+    gram = torch.einsum("iba,jba->bij", unit, unit)  # [B, N, N] cosines
+    off_diag = gram.sum(dim=(1, 2)) - gram.diagonal(dim1=1, dim2=2).sum(-1)
+    return off_diag.mean() / (n - 1)
+
+
+class SAC:
+    """SAC / SAC-N / EDAC learner. `update(batch) -> metrics`; `act(obs) -> actions`."""
+
+    def __init__(self, config: SACConfig, seed: int = 0):
+        self.config = c = config
+        self.device = torch.device(c.device)
+        torch.manual_seed(seed)  # network initialisation
+        self.actor = TanhGaussianActor(c.obs_dim, c.act_dim, c.hidden, c.layers, c.max_action).to(self.device)
+        self.critic = CriticEnsemble(c.obs_dim, c.act_dim, c.num_critics, c.hidden, c.layers).to(self.device)
+        self.target_critic = copy.deepcopy(self.critic).requires_grad_(False)
+        self.log_alpha = torch.tensor(float(np.log(c.init_alpha)), device=self.device, requires_grad=True)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=c.lr)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=c.lr)
+        self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=c.lr)
+        # Private generator for policy noise, so results do not depend on other users of torch's RNG.
+        self.generator = torch.Generator(device=self.device)
+        self.generator.manual_seed(seed + 1)
+        self.num_updates = 0
+
+    @property
+    def alpha(self) -> torch.Tensor:
+        return self.log_alpha.exp()
+
+    def _autocast(self):
+        return torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.config.autocast_bf16)
+
+    # ------------------------------------------------------------------------------------ update
+    def critic_target(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """The Bellman target y [B] (Eq. 3 with the entropy term; patched where `patch_mask`)."""
+        c = self.config
+        with torch.no_grad(), self._autocast():
+            next_act, next_logp = self.actor(batch["next_obs"], generator=self.generator)
+            q_next = self.target_critic(batch["next_obs"], next_act).min(dim=0).values.float()
+            v_next = q_next - self.alpha.detach() * next_logp.float()
+            if "patch_mask" in batch:
+                v_next = torch.where(batch["patch_mask"].bool(), batch["patch_value"].float(), v_next)
+            return batch["rew"] + c.gamma * (1.0 - batch["done"]) * v_next
+
+    def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
+        c = self.config
+        batch = {k: v.to(self.device) for k, v in batch.items()}
+        target = self.critic_target(batch)
+
+        # Critic: sum over members of the mean squared TD error, plus eta * diversity.
+        with self._autocast():
+            if c.eta > 0:
+                act = batch["act"].unsqueeze(0).expand(c.num_critics, -1, -1).clone().requires_grad_(True)
+                q = self.critic(batch["obs"], act).float()
+                grads, = torch.autograd.grad(q.sum(), act, create_graph=True)  # member i only sees its copy
+                div = diversity_term(grads.float())
+            else:
+                q = self.critic(batch["obs"], batch["act"]).float()
+                div = torch.zeros((), device=self.device)
+            td = ((q - target.unsqueeze(0)) ** 2).mean(dim=1).sum()
+            critic_loss = td + c.eta * div
+        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.critic_opt.step()
+
+        # Actor: maximise min_j Q_j(s, a) - alpha log pi(a|s), a ~ pi(.|s).
+        with self._autocast():
+            act_pi, logp = self.actor(batch["obs"], generator=self.generator)
+            q_pi = self.critic(batch["obs"], act_pi).float()
+            actor_loss = (self.alpha.detach() * logp.float() - q_pi.min(dim=0).values).mean()
+        self.actor_opt.zero_grad(set_to_none=True)
+        actor_loss.backward()
+        self.actor_opt.step()
+        self.critic_opt.zero_grad(set_to_none=True)  # the actor's backward also reached the critic
+
+        # Temperature: drive the policy entropy towards the target.
+        logp_d = logp.detach().float()
+        alpha_loss = -(self.log_alpha * (logp_d + c.entropy_target)).mean()
+        self.alpha_opt.zero_grad(set_to_none=True)
+        alpha_loss.backward()
+        self.alpha_opt.step()
+
+        with torch.no_grad():
+            for p, tp in zip(self.critic.parameters(), self.target_critic.parameters(), strict=True):
+                tp.lerp_(p, c.tau)
+        self.num_updates += 1
+        qd = q.detach()
+        return {
+            "critic_loss": float(td.detach()), "actor_loss": float(actor_loss.detach()),
+            "alpha_loss": float(alpha_loss.detach()), "alpha": float(self.alpha.detach()),
+            "q_mean": float(qd.mean()), "q_std": float(qd.std(dim=0).mean()) if c.num_critics > 1 else 0.0,
+            "target_mean": float(target.mean()), "entropy": float(-logp_d.mean()),
+            "diversity": float(div.detach()),
+        }
+
+    # ------------------------------------------------------------------------------------ acting
+    @torch.no_grad()
+    def act(self, obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        """Actions [n, act_dim] for observations [n, obs_dim] (a single [obs_dim] gives [act_dim])."""
+        obs = np.asarray(obs, dtype=np.float32)
+        single = obs.ndim == 1
+        o = torch.from_numpy(obs[None] if single else obs).to(self.device)
+        a, _ = self.actor(o, deterministic=deterministic, need_log_prob=False, generator=self.generator)
+        a = a.float().cpu().numpy()
+        return a[0] if single else a
+
+    @torch.no_grad()
+    def q_values(self, obs: np.ndarray, act: np.ndarray) -> np.ndarray:
+        """All critics' estimates [N, n] at (obs, act) (diagnostics)."""
+        o = torch.as_tensor(np.asarray(obs, dtype=np.float32), device=self.device)
+        a = torch.as_tensor(np.asarray(act, dtype=np.float32), device=self.device)
+        return self.critic(o, a).float().cpu().numpy()
+
+    # ------------------------------------------------------------------------------------ state
+    def state_dict(self) -> dict:
+        return {
+            "config": asdict(self.config), "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "target_critic": self.target_critic.state_dict(), "log_alpha": self.log_alpha.detach().clone(),
+            "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
+            "alpha_opt": self.alpha_opt.state_dict(), "generator": self.generator.get_state(),
+            "num_updates": self.num_updates,
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+        self.target_critic.load_state_dict(state["target_critic"])
+        with torch.no_grad():
+            self.log_alpha.copy_(state["log_alpha"])
+        self.actor_opt.load_state_dict(state["actor_opt"])
+        self.critic_opt.load_state_dict(state["critic_opt"])
+        self.alpha_opt.load_state_dict(state["alpha_opt"])
+        self.generator.set_state(state["generator"])
+        self.num_updates = int(state["num_updates"])
+
+    def modules(self) -> dict[str, nn.Module]:
+        return {"actor": self.actor, "critic": self.critic, "target_critic": self.target_critic}

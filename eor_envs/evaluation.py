@@ -1,0 +1,365 @@
+"""Evaluate any policy on an eor evaluation environment, the same way every time.
+
+`evaluate(policy, env_id, dataset_id=None, episodes=10, seeds=(0,))` runs `episodes` episodes per
+evaluation seed in a Gymnasium vector env of the *real* environment (`eor/GridWorld-v0`, `Hopper-v5`
+...; never a k-step rollout or learned-model env) and returns the raw undiscounted return of every
+episode plus D4RL-style normalized scores, 100 * (R - ref_min) / (ref_max - ref_min), with the grid
+world's closed-form constants or the dataset's Minari `ref_min_score` / `ref_max_score`.
+
+Seeding: episode j of evaluation seed s is reset with seed `s * EPISODE_SEED_STRIDE + j`. Episodes
+run in waves of `num_envs`; a wave is reset with the seed of its first episode, and Gymnasium's vector
+convention gives sub-env i that seed + i (sync MuJoCo envs: exactly the per-episode seed). The grid
+world's native vector env draws a whole wave from one generator, so its result is a deterministic
+function of (seeds, episodes, num_envs); num_envs defaults to `episodes` and is recorded.
+
+This module imports no torch: torch is loaded only to read an eor agent checkpoint.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import os
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+GRIDWORLD_ENV_ID = "eor/GridWorld-v0"
+EPISODE_SEED_STRIDE = 1_000_000  # episode j of seed s is reset with s * stride + j
+MAX_EPISODES = 100_000
+MAX_SEED = 2**31 - 1 - EPISODE_SEED_STRIDE  # every episode seed must stay a non-negative int32
+MUJOCO_EVAL_ENVS = {"halfcheetah": "HalfCheetah-v5", "hopper": "Hopper-v5", "walker2d": "Walker2d-v5"}
+
+Policy = Callable[[np.ndarray], np.ndarray]  # obs [n, obs_dim] -> actions [n, act_dim]
+
+
+# ----------------------------------------------------------------------------- reference scores
+def eval_env_for_dataset(dataset_id: str) -> str:
+    """The evaluation env id of an eor dataset id ("eor/hopper/medium-v0" -> "Hopper-v5")."""
+    parts = dataset_id.split("/") if isinstance(dataset_id, str) else []
+    if len(parts) != 3 or parts[0] != "eor":
+        raise ValueError(f"dataset_id must look like 'eor/<task>/<name>-v<k>', got {dataset_id!r}")
+    if parts[1] == "gridworld":
+        return GRIDWORLD_ENV_ID
+    try:  # the oracle engineer's helper is the authority once it exists
+        from .mujoco.evaluation_env import eval_env_id
+    except ImportError:
+        eval_env_id = None
+    if eval_env_id is not None:
+        return eval_env_id(dataset_id)
+    if parts[1] not in MUJOCO_EVAL_ENVS:
+        raise ValueError(f"unknown task {parts[1]!r} in dataset_id {dataset_id!r}; "
+                         f"known: gridworld, {', '.join(MUJOCO_EVAL_ENVS)}")
+    return MUJOCO_EVAL_ENVS[parts[1]]
+
+
+def dataset_reference_scores(dataset_id: str) -> tuple[float, float]:
+    """(ref_min_score, ref_max_score) from the dataset's Minari metadata."""
+    import minari  # imported here: Minari is only needed for MuJoCo datasets
+
+    try:
+        from .data import dataset_root
+        os.environ.setdefault("MINARI_DATASETS_PATH", str(dataset_root()))
+    except ImportError:
+        pass
+    try:
+        metadata = minari.load_dataset(dataset_id).storage.metadata
+    except Exception as err:  # Minari raises FileNotFoundError / ValueError depending on the case
+        raise ValueError(f"cannot read dataset {dataset_id!r} for its reference scores "
+                         f"(MINARI_DATASETS_PATH={os.environ.get('MINARI_DATASETS_PATH')}): {err}") from err
+    lo, hi = metadata.get("ref_min_score"), metadata.get("ref_max_score")
+    if lo is None or hi is None or not np.isfinite([lo, hi]).all() or not hi > lo:
+        raise ValueError(f"dataset {dataset_id!r} has no usable ref_min_score/ref_max_score "
+                         f"(got {lo!r}, {hi!r})")
+    return float(lo), float(hi)
+
+
+def reference_scores(env_id: str, dataset_id: str | None) -> tuple[float, float] | None:
+    """(min, max) that normalize returns on `env_id`: grid-world constants, else the dataset's."""
+    if env_id == GRIDWORLD_ENV_ID:
+        from .gridworld.values import OPTIMAL_RETURN, RANDOM_RETURN
+        return RANDOM_RETURN, OPTIMAL_RETURN
+    return None if dataset_id is None else dataset_reference_scores(dataset_id)
+
+
+def normalize(returns, ref: tuple[float, float]) -> np.ndarray:
+    """D4RL normalization, 100 * (R - ref_min) / (ref_max - ref_min)."""
+    lo, hi = ref
+    return 100.0 * (np.asarray(returns, dtype=np.float64) - lo) / (hi - lo)
+
+
+def check_env_and_dataset(env_id: str | None, dataset_id: str | None) -> str:
+    """Resolve and check the evaluation env id; return it. Training envs are refused."""
+    if env_id is None:
+        if dataset_id is None:
+            raise ValueError("give env_id, dataset_id or both")
+        return eval_env_for_dataset(dataset_id)
+    if not isinstance(env_id, str) or not env_id:
+        raise ValueError(f"env_id must be a non-empty string, got {env_id!r}")
+    if env_id.startswith("eor/") and env_id != GRIDWORLD_ENV_ID:
+        raise ValueError(f"{env_id!r} is a training env (k-step rollouts or a learned model); evaluation "
+                         f"always runs on the real env: {GRIDWORLD_ENV_ID} or the MuJoCo -v5 envs")
+    if dataset_id is not None and eval_env_for_dataset(dataset_id) != env_id:
+        raise ValueError(f"dataset {dataset_id!r} is evaluated on {eval_env_for_dataset(dataset_id)!r}, "
+                         f"not {env_id!r}")
+    return env_id
+
+
+# ----------------------------------------------------------------------------- policy forms
+def load_agent_checkpoint(path: str | os.PathLike) -> Policy:
+    """A saved eor agent (agents.sac.SAC) as a deterministic policy. Imports torch."""
+    try:
+        from agents.common.checkpoint import load_checkpoint
+        from agents.sac import SAC, SACConfig
+    except ImportError as err:
+        raise ValueError(f"eor agent checkpoints are not yet supported in this checkout ({err})") from err
+    raise ValueError(f"cannot read {path}: checkpoint format not yet supported "
+                     f"({load_checkpoint, SAC, SACConfig})")
+
+
+def as_policy(policy) -> Policy:
+    """Turn any supported policy form into `obs[n, d] -> act[n, a]`.
+
+    Forms, tried in this order: a "module:attr" string (resolved, then treated as below) or a path to
+    an eor checkpoint file; an object with `act(obs)` (eor agents); an object with a Stable-Baselines3
+    style `predict(obs, deterministic=True) -> (actions, state)`; a plain callable.
+    """
+    if isinstance(policy, (str, os.PathLike)):
+        text = os.fspath(policy)
+        if os.path.isfile(text):
+            return load_agent_checkpoint(text)
+        return as_policy(resolve_attr(text))
+    if callable(getattr(policy, "act", None)):
+        return lambda obs: policy.act(obs)
+    if callable(getattr(policy, "predict", None)):
+        return lambda obs: policy.predict(obs, deterministic=True)[0]
+    if callable(policy):
+        return policy
+    raise ValueError(f"not a policy: {type(policy).__name__} (need a callable, .act(obs), "
+                     f".predict(obs, deterministic=True), 'module:attr' or a checkpoint path)")
+
+
+def resolve_attr(spec: str):
+    """'package.module:attr.sub' -> the object (the module is imported)."""
+    module, sep, attr = spec.partition(":")
+    if not sep or not module or not attr:
+        raise ValueError(f"policy must be 'module:attr' or an existing checkpoint file, got {spec!r}")
+    try:
+        obj = importlib.import_module(module)
+    except ImportError as err:
+        raise ValueError(f"cannot import module {module!r} of policy {spec!r}: {err}") from err
+    for name in attr.split("."):
+        if not hasattr(obj, name):
+            raise ValueError(f"module {module!r} has no attribute {attr!r} (policy {spec!r})")
+        obj = getattr(obj, name)
+    return obj
+
+
+def _actions(policy: Policy, obs: np.ndarray, act_dim: int) -> np.ndarray:
+    a = policy(obs)
+    if hasattr(a, "detach"):  # a torch tensor returned by a plain callable
+        a = a.detach().cpu().numpy()
+    a = np.asarray(a, dtype=np.float64)
+    if a.shape != (len(obs), act_dim):
+        raise ValueError(f"policy returned actions of shape {a.shape} for observations of shape {obs.shape}; "
+                         f"expected {(len(obs), act_dim)}")
+    if not np.isfinite(a).all():
+        raise ValueError("policy returned non-finite actions (NaN or inf)")
+    return a
+
+
+# ----------------------------------------------------------------------------- evaluation
+@dataclass(frozen=True)
+class EvaluationResult:
+    """Raw returns [len(seeds), episodes] and normalized scores (None without reference scores)."""
+
+    env_id: str
+    dataset_id: str | None
+    seeds: tuple[int, ...]
+    episodes: int
+    num_envs: int
+    returns: np.ndarray
+    reference_scores: tuple[float, float] | None
+    normalized_scores: np.ndarray | None
+    eor_version: str
+    policy: str = ""
+    seed_means: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        source = self.returns if self.normalized_scores is None else self.normalized_scores
+        object.__setattr__(self, "seed_means", np.asarray(source).mean(axis=1))
+
+    def to_dict(self) -> dict:
+        return {
+            "env_id": self.env_id, "dataset_id": self.dataset_id, "seeds": list(self.seeds),
+            "episodes": self.episodes, "num_envs": self.num_envs,
+            "returns": [[float(x) for x in row] for row in self.returns],
+            "reference_scores": None if self.reference_scores is None else list(self.reference_scores),
+            "normalized_scores": None if self.normalized_scores is None
+            else [[float(x) for x in row] for row in self.normalized_scores],
+            "eor_version": self.eor_version, "policy": self.policy,
+        }
+
+    def summary(self) -> str:
+        what = "normalized score" if self.normalized_scores is not None else "return"
+        per_seed = ", ".join(f"{s}: {m:.2f}" for s, m in zip(self.seeds, self.seed_means, strict=True))
+        sd = self.seed_means.std(ddof=1) if len(self.seeds) > 1 else 0.0
+        return (f"{self.env_id}{'' if self.dataset_id is None else ' (' + self.dataset_id + ')'}: "
+                f"{what} {self.seed_means.mean():.2f} +/- {sd:.2f} over {len(self.seeds)} seed(s) x "
+                f"{self.episodes} episodes  [per seed: {per_seed}]")
+
+
+def _seeds(seeds) -> tuple[int, ...]:
+    seeds = (seeds,) if isinstance(seeds, (int, np.integer)) and not isinstance(seeds, bool) else tuple(seeds)
+    if not seeds:
+        raise ValueError("seeds must not be empty")
+    for s in seeds:
+        if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or not 0 <= s <= MAX_SEED:
+            raise ValueError(f"seeds must be integers in [0, {MAX_SEED}], got {s!r}")
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds must be distinct, got {list(seeds)}")
+    return tuple(int(s) for s in seeds)
+
+
+def make_vector_env(env_id: str, num_envs: int):
+    """The vector form of an evaluation env: its native vector env if it has one, else 'sync'."""
+    import gymnasium as gym
+
+    from . import registration
+    registration.register_all()
+    spec = gym.spec(env_id)
+    mode = "vector_entry_point" if spec.vector_entry_point is not None else "sync"
+    return gym.make_vec(env_id, num_envs=num_envs, vectorization_mode=mode)
+
+
+def run_episodes(policy: Policy, env, first_seed: int, episodes: int, progress=None,
+                 max_steps: int = 100_000) -> np.ndarray:
+    """Undiscounted returns of `episodes` episodes, in waves of env.num_envs, each wave seeded."""
+    n = env.num_envs
+    act_dim = int(np.prod(env.single_action_space.shape))
+    out = np.empty(episodes)
+    for start in range(0, episodes, n):
+        obs, _ = env.reset(seed=first_seed + start)
+        ret, alive = np.zeros(n), np.ones(n, dtype=bool)
+        alive[episodes - start:] = False  # a last, partial wave: surplus envs are ignored
+        for _ in range(max_steps):
+            a = _actions(policy, np.asarray(obs), act_dim).reshape((n, *env.single_action_space.shape))
+            obs, rew, term, trunc, _ = env.step(a.astype(env.single_action_space.dtype))
+            ret += np.where(alive, rew, 0.0)
+            done = alive & (np.asarray(term) | np.asarray(trunc))
+            alive &= ~done
+            if progress is not None and done.any():
+                progress.update(int(done.sum()))
+            if not alive.any():
+                break
+        else:
+            raise RuntimeError(f"episodes did not end within {max_steps} steps")
+        m = min(n, episodes - start)
+        out[start:start + m] = ret[:m]
+    return out
+
+
+def evaluate(policy, env_id: str | None = None, dataset_id: str | None = None, episodes: int = 10,
+             seeds: int | Sequence[int] = (0,), num_envs: int | None = None,
+             progress: bool = False) -> EvaluationResult:
+    """Evaluate `policy` for `episodes` episodes per seed on the real env; see the module docstring.
+
+    `policy` is one policy (any form :func:`as_policy` accepts) evaluated on every seed, or a list of
+    policies, one per seed (e.g. one trained agent per training seed). `env_id` may be omitted when
+    `dataset_id` is given. Returns raw returns and normalized scores per seed and episode.
+    """
+    import eor_envs
+
+    env_id = check_env_and_dataset(env_id, dataset_id)
+    seeds = _seeds(seeds)
+    if (isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer))
+            or not 1 <= episodes <= MAX_EPISODES):
+        raise ValueError(f"episodes must be an integer in [1, {MAX_EPISODES}], got {episodes!r}")
+    num_envs = int(episodes if num_envs is None else num_envs)
+    if not 1 <= num_envs <= episodes:
+        raise ValueError(f"num_envs must be in [1, episodes={episodes}], got {num_envs}")
+    many = isinstance(policy, (list, tuple))
+    if many and len(policy) != len(seeds):
+        raise ValueError(f"got {len(policy)} policies for {len(seeds)} seeds; "
+                         "give one policy or one per seed")
+    policies = [as_policy(p) for p in policy] if many else [as_policy(policy)] * len(seeds)
+    ref = reference_scores(env_id, dataset_id)
+
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+        bar = tqdm(total=episodes * len(seeds), desc=f"evaluate {env_id}", unit="ep", file=sys.stderr)
+    env = make_vector_env(env_id, num_envs)
+    try:
+        returns = np.stack([run_episodes(p, env, s * EPISODE_SEED_STRIDE, episodes, bar)
+                            for p, s in zip(policies, seeds, strict=True)])
+    finally:
+        env.close()
+        if bar is not None:
+            bar.close()
+    if not np.isfinite(returns).all():
+        raise ValueError(f"the env returned non-finite returns: {returns}")
+    return EvaluationResult(
+        env_id=env_id, dataset_id=dataset_id, seeds=seeds, episodes=int(episodes), num_envs=num_envs,
+        returns=returns, reference_scores=ref,
+        normalized_scores=None if ref is None else normalize(returns, ref),
+        eor_version=eor_envs.__version__, policy=_describe(policy))
+
+
+def _describe(policy) -> str:
+    if isinstance(policy, (list, tuple)):
+        return ", ".join(_describe(p) for p in policy)
+    if isinstance(policy, (str, os.PathLike)):
+        return os.fspath(policy)
+    return getattr(policy, "__qualname__", type(policy).__qualname__)
+
+
+# ----------------------------------------------------------------------------- CLI
+def write_json_atomic(path: str | os.PathLike, obj) -> Path:
+    """Write `obj` as JSON to a temp file beside `path`, then rename it over `path`."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    try:
+        tmp.write_text(json.dumps(obj, indent=2, allow_nan=False) + "\n")
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
+def add_parser(subparsers, command: str) -> None:
+    p = subparsers.add_parser(command, help="score a policy on an eor evaluation env",
+                              description=__doc__.split("\n\n")[0])
+    p.add_argument("--policy", action="append", required=True,
+                   help="'module:attr' (a callable, .act or SB3 .predict object) or an eor checkpoint file; "
+                        "repeat once per seed to evaluate one trained agent per seed")
+    p.add_argument("--env", dest="env_id", default=None, help="evaluation env id (default: the dataset's)")
+    p.add_argument("--dataset", dest="dataset_id", default=None, help="dataset id (reference scores; row)")
+    p.add_argument("--episodes", type=int, default=10, help="episodes per seed (default 10)")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0], help="evaluation seeds (default 0)")
+    p.add_argument("--num-envs", type=int, default=None, help="parallel envs (default: episodes)")
+    p.add_argument("--json", default=None, metavar="PATH", help="write the result as JSON ('-' for stdout)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_run)
+
+
+def _run(args) -> int:
+    sys.path.insert(0, os.getcwd())  # so that --policy mymodule:attr finds the user's own files
+    policy = args.policy[0] if len(args.policy) == 1 else args.policy
+    try:
+        result = evaluate(policy, args.env_id, args.dataset_id, args.episodes, args.seeds,
+                          args.num_envs, progress=not args.no_progress)
+    except ValueError as err:
+        print(f"eor evaluate: error: {err}", file=sys.stderr)
+        return 2
+    if args.json == "-":
+        print(json.dumps(result.to_dict(), indent=2, allow_nan=False))
+    else:
+        print(result.summary())
+        if args.json:
+            print(f"wrote {write_json_atomic(args.json, result.to_dict())}")
+    return 0

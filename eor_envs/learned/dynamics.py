@@ -1,0 +1,126 @@
+"""A trained ensemble as a :class:`~eor_envs.rollout.BatchedDynamics` (state = observation).
+
+One step, for observations s [n, obs_dim] and actions a [n, act_dim] (MOPO / OfflineRL-Kit):
+  1. every member i predicts mean_i and logvar_i of (s' - s, r); std_i = exp(logvar_i / 2);
+  2. each row picks one elite uniformly (`rng.integers`), then draws noise ~ N(0, 1) of size
+     [n, obs_dim + 1] (`rng.standard_normal`, float32), in that order, from the env's seeded
+     Generator, so seeded rollouts are reproducible; (s', r) = (s, 0) + mean_e + std_e * noise;
+  3. terminated = the task's `termination_from_obs(s')`;
+  4. reward = r - penalty_coef * penalty(means, stds) when a penalty is named (see :mod:`.penalties`).
+
+`info` carries `unpenalized_reward` [n], `penalty` [n] (zeros when no penalty is named),
+`member_means` [n, E, obs_dim + 1] (each member's predicted mean of (s', r)) and `elite` [n]
+(the member sampled). Rows are evaluated in chunks to bound memory.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Callable
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from .ensemble import GaussianEnsemble
+from .penalties import get_penalty
+
+DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16}
+
+
+class LearnedModelDynamics:
+    """Batched k-step dynamics of a learned ensemble (see the module docstring for one step)."""
+
+    def __init__(self, model: GaussianEnsemble, termination_fn: Callable[[np.ndarray], np.ndarray],
+                 penalty: str | None = None, penalty_coef: float = 1.0, dtype: str = "float32",
+                 observe_fn: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+                 chunk_size: int = 8192):
+        if dtype not in DTYPES:
+            raise ValueError(f"dtype must be one of {sorted(DTYPES)}, got {dtype!r}")
+        if not np.isfinite(penalty_coef):
+            raise ValueError(f"penalty_coef must be finite, got {penalty_coef}")
+        if int(chunk_size) < 1:
+            raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
+        self.model = model
+        if DTYPES[dtype] != torch.float32:  # low precision for the matmuls only; standardizer, bounds stay fp32
+            self.model = copy.deepcopy(model)
+            for layer in self.model.layers:
+                layer.to(DTYPES[dtype])
+        self.model.eval()
+        cfg = model.config
+        self.obs_dim, self.act_dim = cfg.obs_dim, cfg.act_dim
+        self.num_members = cfg.num_members
+        self.elites = model.elites.numpy().copy()
+        self.termination_fn = termination_fn
+        self.observe_fn = observe_fn
+        self.penalty_name = penalty
+        self.penalty_fn = None if penalty is None else get_penalty(penalty)
+        self.penalty_coef = float(penalty_coef)
+        self.chunk_size = int(chunk_size)
+        self.dtype = dtype
+        self.single_observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(self.obs_dim,), dtype=np.float64)
+        # All eor MuJoCo tasks have ctrlrange [-1, 1]; MuJoCo clips controls to it, and so does this.
+        self.single_action_space = gym.spaces.Box(-1.0, 1.0, shape=(self.act_dim,), dtype=np.float32)
+
+    def validate_actions(self, actions, num: int) -> np.ndarray:
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (num, self.act_dim):
+            raise ValueError(f"actions must have shape [{num}, {self.act_dim}], got {a.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError("actions must be finite (got NaN or inf)")
+        return np.clip(a, self.single_action_space.low, self.single_action_space.high)
+
+    def states_from_options(self, options: dict, num: int) -> np.ndarray | None:
+        """`{"observations": [n, obs_dim]}`, or the oracle's `{"qpos", "qvel"}` (observed with the task)."""
+        if "observations" in options:
+            obs = np.asarray(options.pop("observations"), dtype=np.float64)
+        elif "qpos" in options and "qvel" in options and self.observe_fn is not None:
+            obs = self.observe_fn(options.pop("qpos"), options.pop("qvel"))
+        else:
+            return None
+        if options:
+            raise ValueError(f"unknown reset options {sorted(options)}")
+        if obs.shape != (num, self.obs_dim) or not np.isfinite(obs).all():
+            raise ValueError(f"start observations must be finite with shape [{num}, {self.obs_dim}], got {obs.shape}")
+        return obs
+
+    def observe(self, states: np.ndarray) -> np.ndarray:
+        return states
+
+    @torch.inference_mode()
+    def predict(self, obs: np.ndarray, actions: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        """Members' (means, stds) of (s', r), each [E, n, obs_dim + 1] float32 (s' = s + delta)."""
+        x = torch.from_numpy(np.concatenate([obs, actions], axis=1).astype(np.float32))
+        means, stds = [], []
+        for start in range(0, len(x), self.chunk_size):
+            mean, logvar = self.model(x[start:start + self.chunk_size])
+            mean[..., :self.obs_dim] += x[start:start + self.chunk_size, :self.obs_dim]
+            means.append(mean)
+            stds.append(torch.exp(0.5 * logvar))
+        return torch.cat(means, dim=1), torch.cat(stds, dim=1)
+
+    def step(self, states, actions, rng: np.random.Generator):
+        n = len(states)
+        means, stds = self.predict(states, actions)
+        elite = self.elites[rng.integers(0, len(self.elites), size=n)]
+        noise = torch.from_numpy(rng.standard_normal((n, self.obs_dim + 1), dtype=np.float32))
+        rows = torch.arange(n)
+        sample = means[elite, rows] + stds[elite, rows] * noise
+        next_obs = sample[:, :self.obs_dim].double().numpy()
+        reward = sample[:, self.obs_dim].double().numpy()
+        if self.penalty_fn is None:
+            penalty = np.zeros(n)
+            penalized = reward
+        else:
+            penalty = self.penalty_fn(means, stds).double().numpy()
+            penalized = reward - self.penalty_coef * penalty
+        terminated = np.asarray(self.termination_fn(next_obs), dtype=bool)
+        info = {"unpenalized_reward": reward, "penalty": penalty,
+                "member_means": means.permute(1, 0, 2).numpy().astype(np.float64), "elite": elite}
+        return next_obs, penalized, terminated, info
+
+    def edge_of_reach(self, next_states, k, starts):
+        return None  # unknown for learned dynamics
+
+    def flops_per_step(self, n: int) -> int:
+        return self.model.flops_per_sample() * n

@@ -1,0 +1,152 @@
+"""The probabilistic dynamics ensemble (Chua et al. 2018), as used by MOPO, MOBILE and RAVL.
+
+Each of `num_members` Gaussian members maps a standardized (observation, action) to the mean and
+log-variance of (next_observation - observation, reward). All members are evaluated with one
+batched matmul per layer: weights are stacked on a leading member axis ([E, in, out]).
+
+The log-variance is squashed between learnable soft bounds (PETS): logvar = max - softplus(max - raw),
+then min + softplus(logvar - min). The bounds are shared by the members and trained with a small
+penalty that keeps them tight (see :func:`eor_envs.learned.training.nll_loss`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+
+@dataclass(frozen=True)
+class EnsembleConfig:
+    """Shape of the ensemble; the defaults are the standard MOPO/MOBILE/RAVL model."""
+
+    obs_dim: int
+    act_dim: int
+    num_members: int = 7
+    num_elites: int = 5
+    hidden: tuple[int, ...] = (200, 200, 200, 200)
+    # One weight decay per linear layer (hidden layers then output), as in MBPO/MOPO.
+    weight_decays: tuple[float, ...] = (2.5e-5, 5e-5, 7.5e-5, 7.5e-5, 1e-4)
+    init_max_logvar: float = 0.5
+    init_min_logvar: float = -10.0
+
+    def __post_init__(self):
+        if self.obs_dim < 1 or self.act_dim < 1:
+            raise ValueError(f"obs_dim and act_dim must be >= 1, got {self.obs_dim}, {self.act_dim}")
+        if not 1 <= self.num_elites <= self.num_members:
+            raise ValueError(f"need 1 <= num_elites <= num_members, got {self.num_elites}, {self.num_members}")
+        if len(self.hidden) < 1 or min(self.hidden) < 1:
+            raise ValueError(f"hidden must be a non-empty tuple of positive widths, got {self.hidden}")
+        if len(self.weight_decays) != len(self.hidden) + 1:
+            raise ValueError(f"weight_decays needs one entry per layer ({len(self.hidden) + 1}), "
+                             f"got {len(self.weight_decays)}")
+        object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
+        object.__setattr__(self, "weight_decays", tuple(float(w) for w in self.weight_decays))
+
+    @property
+    def input_dim(self) -> int:
+        return self.obs_dim + self.act_dim
+
+    @property
+    def target_dim(self) -> int:
+        """Targets are (delta observation, reward): obs_dim + 1 values."""
+        return self.obs_dim + 1
+
+    def to_dict(self) -> dict:
+        return {"obs_dim": self.obs_dim, "act_dim": self.act_dim, "num_members": self.num_members,
+                "num_elites": self.num_elites, "hidden": list(self.hidden),
+                "weight_decays": list(self.weight_decays), "init_max_logvar": self.init_max_logvar,
+                "init_min_logvar": self.init_min_logvar}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> EnsembleConfig:
+        d = dict(d)
+        d["hidden"], d["weight_decays"] = tuple(d["hidden"]), tuple(d["weight_decays"])
+        return cls(**d)
+
+
+class EnsembleLinear(nn.Module):
+    """`num_members` independent linear layers applied as one batched matmul: [E, n, in] -> [E, n, out]."""
+
+    def __init__(self, num_members: int, in_dim: int, out_dim: int, weight_decay: float,
+                 generator: torch.Generator | None = None):
+        super().__init__()
+        self.weight = nn.Parameter(torch.empty(num_members, in_dim, out_dim))
+        self.bias = nn.Parameter(torch.zeros(num_members, 1, out_dim))
+        self.weight_decay = float(weight_decay)
+        # Truncated normal with std 1/(2 sqrt(in)), the MBPO initialisation.
+        std = 1.0 / (2.0 * in_dim ** 0.5)
+        nn.init.trunc_normal_(self.weight, std=std, a=-2 * std, b=2 * std, generator=generator)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        # x is [E, n, in] (one batch per member) or [n, in] (the same inputs for every member).
+        if x.dim() == 2:
+            return torch.matmul(x, self.weight) + self.bias
+        return torch.baddbmm(self.bias, x, self.weight)
+
+    def decay_loss(self) -> torch.Tensor:
+        return self.weight_decay * 0.5 * (self.weight ** 2).sum()
+
+
+class GaussianEnsemble(nn.Module):
+    """The ensemble network with its input standardizer (stored as buffers, so it is saved with it)."""
+
+    def __init__(self, config: EnsembleConfig, seed: int = 0):
+        super().__init__()
+        self.config = config
+        gen = torch.Generator().manual_seed(int(seed))
+        dims = (config.input_dim, *config.hidden, 2 * config.target_dim)
+        self.layers = nn.ModuleList(
+            EnsembleLinear(config.num_members, dims[i], dims[i + 1], config.weight_decays[i], gen)
+            for i in range(len(dims) - 1))
+        d = config.target_dim
+        self.max_logvar = nn.Parameter(torch.full((d,), config.init_max_logvar))
+        self.min_logvar = nn.Parameter(torch.full((d,), config.init_min_logvar))
+        self.register_buffer("input_mean", torch.zeros(config.input_dim))
+        self.register_buffer("input_std", torch.ones(config.input_dim))
+        self.register_buffer("elites", torch.arange(config.num_elites, dtype=torch.long))
+
+    def set_standardizer(self, inputs: torch.Tensor) -> None:
+        """Fit the input standardizer on training inputs [n, input_dim] (constant columns get std 1)."""
+        mean, std = inputs.mean(0), inputs.std(0)
+        std = torch.where(std < 1e-12, torch.ones_like(std), std)
+        self.input_mean.copy_(mean)
+        self.input_std.copy_(std)
+
+    def set_elites(self, elites) -> None:
+        elites = torch.as_tensor(elites, dtype=torch.long)
+        if elites.shape != (self.config.num_elites,) or len(set(elites.tolist())) != len(elites):
+            raise ValueError(f"elites must be {self.config.num_elites} distinct member indices, got {elites}")
+        self.elites.copy_(elites)
+
+    def forward(self, inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(mean, logvar) of the targets, each [E, n, target_dim], for raw (unstandardized) inputs.
+
+        `inputs` is [n, input_dim] (shared by all members) or [E, n, input_dim]. The layers run in
+        the dtype of their weights (fp32 or bf16); the outputs are always float32.
+        """
+        x = (inputs - self.input_mean) / self.input_std
+        x = x.to(self.layers[0].weight.dtype)
+        for layer in self.layers[:-1]:
+            x = F.silu(layer(x))
+        out = self.layers[-1](x).float()
+        d = self.config.target_dim
+        mean, logvar = out[..., :d], out[..., d:]
+        max_lv, min_lv = self.max_logvar.float(), self.min_logvar.float()
+        logvar = max_lv - F.softplus(max_lv - logvar)
+        logvar = min_lv + F.softplus(logvar - min_lv)
+        return mean, logvar
+
+    def decay_loss(self) -> torch.Tensor:
+        return sum(layer.decay_loss() for layer in self.layers)
+
+    def member_parameters(self) -> list[torch.Tensor]:
+        """The tensors with a leading member axis (what a per-member best snapshot must copy)."""
+        return [p for layer in self.layers for p in (layer.weight, layer.bias)]
+
+    def flops_per_sample(self) -> int:
+        """Multiply-add FLOPs (2 per MAC) of one forward of every member on one input."""
+        dims = (self.config.input_dim, *self.config.hidden, 2 * self.config.target_dim)
+        return 2 * self.config.num_members * sum(a * b for a, b in zip(dims[:-1], dims[1:]))

@@ -1,0 +1,119 @@
+"""Semantics of eor/GridWorld-v0 and eor/GridWorldRollout-v0 (and so of the generic rollout env)."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import eor_envs  # noqa: F401  (registers the ids)
+from eor_envs.gridworld import core
+from eor_envs.rollout import ArrayStarts, BoxStarts
+
+
+def test_evaluation_env_truncates_at_horizon_and_never_terminates():
+    env = gym.make("eor/GridWorld-v0")
+    obs, _ = env.reset(seed=0)
+    assert np.all(np.abs(obs) <= 2)
+    total = 0.0
+    for t in range(30):
+        obs, r, term, trunc, _ = env.step(np.array([1.0, 1.0], dtype=np.float32))
+        total += r
+        assert not term and trunc == (t == 29)
+    assert 0 < total < 30
+
+
+def test_evaluation_env_clips_actions_and_rejects_nan():
+    env = gym.make("eor/GridWorld-v0").unwrapped
+    env.reset(options={"states": [0.0, 0.0]})
+    obs, *_ = env.step(np.array([5.0, -0.5]))
+    np.testing.assert_array_equal(obs, [1.0, -0.5])
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.array([np.nan, 0.0]))
+    with pytest.raises(ValueError, match=r"shape \[1, 2\]"):
+        env.step(np.zeros(3))
+
+
+def test_vector_evaluation_env_autoresets_next_step():
+    vec = gym.make_vec("eor/GridWorld-v0", num_envs=3, horizon=2)
+    vec.reset(seed=0)
+    vec.step(np.zeros((3, 2)))
+    _, _, _, trunc, _ = vec.step(np.zeros((3, 2)))
+    assert trunc.all()
+    obs, rew, _, trunc, _ = vec.step(np.zeros((3, 2)))  # NEXT_STEP autoreset: fresh starts, reward 0
+    assert not trunc.any() and np.all(rew == 0) and np.all(np.abs(obs) <= 2)
+
+
+def test_render_rgb_array_draws_reach_boxes():
+    env = gym.make("eor/GridWorld-v0", render_mode="rgb_array")
+    env.reset(seed=0)
+    img = env.render()
+    assert img.shape[2] == 3 and img.dtype == np.uint8
+    red = (img[..., 0] > 200) & (img[..., 1] < 60)
+    assert red.sum() > 100  # the k-step reach box outline
+
+
+@pytest.mark.parametrize("k", [1, 5, 10])
+def test_rollout_env_truncates_after_k_and_labels_edge_of_reach(k):
+    vec = gym.make_vec("eor/GridWorldRollout-v0", num_envs=2000, rollout_length=k)
+    obs, info = vec.reset(seed=0)
+    assert np.all(info["rollout_step"] == 0)
+    rng = np.random.default_rng(0)
+    for t in range(1, k + 1):
+        nxt, rew, term, trunc, info = vec.step(rng.choice([-1.0, 1.0], size=(2000, 2)))
+        np.testing.assert_allclose(rew, core.reward(obs))  # reward at the state the action was taken in
+        np.testing.assert_array_equal(info["edge_of_reach"], core.edge_of_reach(nxt, k))
+        assert np.all(info["rollout_step"] == t) and not term.any()
+        assert trunc.all() == (t == k) and trunc.any() == (t == k)
+        assert info["edge_of_reach"].any() == (t == k)
+        obs = nxt
+    # autoreset disabled: done envs stay frozen with reward 0
+    frozen, rew, _, trunc, info = vec.step(np.ones((2000, 2)))
+    np.testing.assert_array_equal(frozen, obs)
+    assert np.all(rew == 0) and trunc.all() and np.all(info["rollout_step"] == k)
+
+
+def test_rollout_env_reset_from_given_states_and_reset_mask():
+    vec = gym.make_vec("eor/GridWorldRollout-v0", num_envs=3, rollout_length=2)
+    states = np.array([[0.0, 0.0], [1.0, 1.0], [11.5, 0.0]])
+    obs, _ = vec.reset(options={"states": states})
+    np.testing.assert_array_equal(obs, states)
+    vec.step(np.ones((3, 2)))
+    vec.step(np.ones((3, 2)))
+    mask = np.array([True, False, False])
+    obs, info = vec.reset(seed=1, options={"reset_mask": mask})
+    np.testing.assert_array_equal(obs[1:], states[1:] + 2)
+    assert np.all(np.abs(obs[0]) <= 2) and list(info["rollout_step"]) == [0, 2, 2]
+    _, _, _, trunc, info = vec.step(np.zeros((3, 2)))
+    assert list(info["rollout_step"]) == [1, 2, 2] and list(trunc) == [False, True, True]
+    with pytest.raises(ValueError, match=r"shape \[3, 2\]"):
+        vec.reset(options={"states": np.zeros((2, 2))})
+    with pytest.raises(ValueError, match="unknown reset options"):
+        vec.reset(options={"qpos": np.zeros((3, 2))})
+    with pytest.raises(ValueError, match="rollout_length"):
+        gym.make_vec("eor/GridWorldRollout-v0", num_envs=3, rollout_length=0)
+
+
+def test_rollout_env_with_custom_start_samplers():
+    box = gym.make_vec("eor/GridWorldRollout-v0", num_envs=500, rollout_length=3,
+                       starts=BoxStarts([5.0, 5.0], [6.0, 6.0]))
+    obs, _ = box.reset(seed=0)
+    assert np.all((obs >= 5) & (obs <= 6))
+    nxt, *_, info = box.step(np.ones((500, 2)))
+    assert not info["edge_of_reach"].any()  # labels are relative to the sampler's box
+    fixed = np.array([[0.0, 1.0], [2.0, 3.0]])
+    arr = gym.make_vec("eor/GridWorldRollout-v0", num_envs=50, starts=ArrayStarts(fixed))
+    obs, info = arr.reset(seed=0)
+    assert {tuple(o) for o in obs} <= {tuple(f) for f in fixed}
+    _, _, _, _, info = arr.step(np.zeros((50, 2)))
+    assert "edge_of_reach" not in info  # not exactly known for an arbitrary state set
+
+
+def test_single_rollout_env_is_a_vector_env_of_one():
+    env = gym.make("eor/GridWorldRollout-v0", rollout_length=2)
+    obs, info = env.reset(seed=0, options={"states": [11.0, 0.0]})
+    assert info["rollout_step"] == 0
+    obs, r, term, trunc, info = env.step(np.array([0.5, 0.0], dtype=np.float32))
+    assert info["rollout_step"] == 1 and not trunc and not info["edge_of_reach"]
+    obs, r, term, trunc, info = env.step(np.array([0.0, 0.0], dtype=np.float32))
+    assert trunc and not term and info["rollout_step"] == 2

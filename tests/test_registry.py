@@ -1,0 +1,107 @@
+"""Tests parametrised over every registered eor id (Gymnasium's own style): check_env, same-seed
+determinism, pickling, and single-env vs vector-env equality."""
+
+from __future__ import annotations
+
+import pickle
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import eor_envs
+
+# Extra constructor arguments for ids that cannot be built bare (e.g. a dataset to start from).
+# Families register their needs here; a test fixture may build what they point at.
+MAKE_KWARGS: dict[str, dict] = {}
+
+IDS = eor_envs.registered_ids()
+
+
+def make(env_id, **kw):
+    return gym.make(env_id, **{**MAKE_KWARGS.get(env_id, {}), **kw})
+
+
+def make_vec(env_id, n, **kw):
+    return gym.make_vec(env_id, num_envs=n, **{**MAKE_KWARGS.get(env_id, {}), **kw})
+
+
+def rollout(env, seed, steps=12):
+    obs, _ = env.reset(seed=seed)
+    env.action_space.seed(seed)
+    out = [obs]
+    for _ in range(steps):
+        obs, rew, term, trunc, _ = env.step(env.action_space.sample())
+        out += [obs, rew, term, trunc]
+        if np.all(np.logical_or(term, trunc)):
+            obs, _ = env.reset()
+            out.append(obs)
+    return out
+
+
+def same(a, b):
+    return len(a) == len(b) and all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+
+
+def test_registry_lists_the_grid_world():
+    assert {"eor/GridWorld-v0", "eor/GridWorldRollout-v0"} <= set(IDS)
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_check_env(env_id):
+    env = make(env_id)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*Box observation space (minimum|maximum) value is.*infinity")
+        check_env(env.unwrapped, skip_render_check=env.render_mode is None)
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_same_seed_same_trajectory(env_id):
+    assert same(rollout(make(env_id), 7), rollout(make(env_id), 7))
+    assert not same(rollout(make(env_id), 7), rollout(make(env_id), 8))
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_pickle_roundtrip_mid_episode(env_id):
+    env = make(env_id)
+    env.reset(seed=3)
+    env.step(env.action_space.sample())
+    clone = pickle.loads(pickle.dumps(env))
+    a = env.action_space.sample()
+    o1, r1, *_ = env.step(a)
+    o2, r2, *_ = clone.step(a)
+    np.testing.assert_array_equal(o1, o2)
+    assert r1 == r2
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_vector_env_is_native_and_matches_single_envs(env_id):
+    n = 4
+    vec = make_vec(env_id, n)
+    assert not isinstance(vec, gym.vector.SyncVectorEnv | gym.vector.AsyncVectorEnv), "expected a native vector env"
+    obs, _ = vec.reset(seed=11)
+    singles = [make(env_id) for _ in range(n)]
+    starts = getattr(vec.unwrapped, "states", obs)
+    for i, env in enumerate(singles):
+        o, _ = env.reset(seed=0, options=_start_options(env_id, starts[i]))
+        np.testing.assert_allclose(o, obs[i], rtol=0, atol=1e-12)
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        act = rng.uniform(-1, 1, size=vec.action_space.shape).astype(np.float32)
+        vo, vr, vt, vtr, _ = vec.step(act)
+        for i, env in enumerate(singles):
+            o, r, t, tr, _ = env.step(act[i])
+            np.testing.assert_allclose(o, vo[i], rtol=0, atol=1e-9)
+            assert abs(r - vr[i]) <= 1e-9 and t == vt[i] and tr == vtr[i]
+
+
+def _start_options(env_id, state):
+    """Reset options that put a single env at a given full state (each family's documented key)."""
+    if "Oracle" in env_id:
+        env = gym.make(env_id).unwrapped
+        nq = env.vector_env.dynamics.task.nq
+        return {"qpos": state[:nq], "qvel": state[nq:]}
+    return {"states": state}
