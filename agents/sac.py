@@ -194,6 +194,9 @@ class SAC:
         }
 
     def load_state_dict(self, state: dict) -> None:
+        # Optimizers keep the loaded tensors themselves (no copy when dtype/device match): copy first so
+        # that two agents never share Adam moments.
+        state = copy.deepcopy(state)
         self.actor.load_state_dict(state["actor"])
         self.critic.load_state_dict(state["critic"])
         self.target_critic.load_state_dict(state["target_critic"])

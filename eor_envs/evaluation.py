@@ -20,6 +20,7 @@ from __future__ import annotations
 import importlib
 import json
 import os
+import re
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -31,7 +32,7 @@ GRIDWORLD_ENV_ID = "eor/GridWorld-v0"
 EPISODE_SEED_STRIDE = 1_000_000  # episode j of seed s is reset with s * stride + j
 MAX_EPISODES = 100_000
 MAX_SEED = 2**31 - 1 - EPISODE_SEED_STRIDE  # every episode seed must stay a non-negative int32
-MUJOCO_EVAL_ENVS = {"halfcheetah": "HalfCheetah-v5", "hopper": "Hopper-v5", "walker2d": "Walker2d-v5"}
+DATASET_ID = re.compile(r"eor/[a-z0-9]+/[a-z0-9]+(-[a-z0-9]+)*-v[0-9]+")  # Minari: namespace/env/name-vN
 
 Policy = Callable[[np.ndarray], np.ndarray]  # obs [n, obs_dim] -> actions [n, act_dim]
 
@@ -39,39 +40,28 @@ Policy = Callable[[np.ndarray], np.ndarray]  # obs [n, obs_dim] -> actions [n, a
 # ----------------------------------------------------------------------------- reference scores
 def eval_env_for_dataset(dataset_id: str) -> str:
     """The evaluation env id of an eor dataset id ("eor/hopper/medium-v0" -> "Hopper-v5")."""
-    parts = dataset_id.split("/") if isinstance(dataset_id, str) else []
-    if len(parts) != 3 or parts[0] != "eor":
+    if not isinstance(dataset_id, str) or not DATASET_ID.fullmatch(dataset_id):
         raise ValueError(f"dataset_id must look like 'eor/<task>/<name>-v<k>', got {dataset_id!r}")
-    if parts[1] == "gridworld":
+    if dataset_id.startswith("eor/gridworld/"):
         return GRIDWORLD_ENV_ID
-    try:  # the oracle engineer's helper is the authority once it exists
-        from .mujoco.evaluation_env import eval_env_id
-    except ImportError:
-        eval_env_id = None
-    if eval_env_id is not None:
-        return eval_env_id(dataset_id)
-    if parts[1] not in MUJOCO_EVAL_ENVS:
-        raise ValueError(f"unknown task {parts[1]!r} in dataset_id {dataset_id!r}; "
-                         f"known: gridworld, {', '.join(MUJOCO_EVAL_ENVS)}")
-    return MUJOCO_EVAL_ENVS[parts[1]]
+    from .mujoco.evaluation_env import eval_env_id  # the oracle engineer's mapping is the authority
+    return eval_env_id(dataset_id)
 
 
 def dataset_reference_scores(dataset_id: str) -> tuple[float, float]:
-    """(ref_min_score, ref_max_score) from the dataset's Minari metadata."""
-    import minari  # imported here: Minari is only needed for MuJoCo datasets
+    """(ref_min_score, ref_max_score) from the Minari metadata of a dataset under the eor dataset root."""
+    from minari.dataset.minari_storage import MinariStorage  # reads metadata.json only, no HDF5
 
+    from .data import dataset_root
+    data_path = dataset_root() / dataset_id / "data"
     try:
-        from .data import dataset_root
-        os.environ.setdefault("MINARI_DATASETS_PATH", str(dataset_root()))
-    except ImportError:
-        pass
-    try:
-        metadata = minari.load_dataset(dataset_id).storage.metadata
-    except Exception as err:  # Minari raises FileNotFoundError / ValueError depending on the case
-        raise ValueError(f"cannot read dataset {dataset_id!r} for its reference scores "
-                         f"(MINARI_DATASETS_PATH={os.environ.get('MINARI_DATASETS_PATH')}): {err}") from err
+        metadata = MinariStorage.read_raw_metadata(data_path)
+    except ValueError as err:
+        raise ValueError(f"cannot read the reference scores of dataset {dataset_id!r}: {err} "
+                         f"(build it with `eor datasets`, or set MINARI_DATASETS_PATH)") from err
     lo, hi = metadata.get("ref_min_score"), metadata.get("ref_max_score")
-    if lo is None or hi is None or not np.isfinite([lo, hi]).all() or not hi > lo:
+    if (not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in (lo, hi))
+            or not np.isfinite([lo, hi]).all() or not hi > lo):
         raise ValueError(f"dataset {dataset_id!r} has no usable ref_min_score/ref_max_score "
                          f"(got {lo!r}, {hi!r})")
     return float(lo), float(hi)
@@ -109,15 +99,49 @@ def check_env_and_dataset(env_id: str | None, dataset_id: str | None) -> str:
 
 
 # ----------------------------------------------------------------------------- policy forms
+def _sac_state(obj):
+    """The SAC state inside a checkpoint: SAC.state_dict(), an MBPO/online checkpoint holding one under
+    'agent', or an 'eor-actor-v1' policy file. Returns (config kwargs, actor weights) or None."""
+    if not isinstance(obj, dict):
+        return None
+    if obj.get("format") == "eor-actor-v1":
+        return {k: obj[k] for k in ("obs_dim", "act_dim", "hidden", "layers", "max_action")}, obj["actor"]
+    if isinstance(obj.get("config"), dict) and "actor" in obj and "critic" in obj:
+        return obj["config"], obj["actor"]
+    for key in ("agent", "mbpo", "sac"):
+        found = _sac_state(obj.get(key))
+        if found is not None:
+            return found
+    return None
+
+
 def load_agent_checkpoint(path: str | os.PathLike) -> Policy:
-    """A saved eor agent (agents.sac.SAC) as a deterministic policy. Imports torch."""
+    """A saved eor agent (agents.sac.SAC) as its deterministic policy. Imports torch.
+
+    The file is unpickled (torch.load): load only checkpoints you trust. Submissions never are.
+    """
     try:
+        from dataclasses import fields
+
         from agents.common.checkpoint import load_checkpoint
         from agents.sac import SAC, SACConfig
     except ImportError as err:
-        raise ValueError(f"eor agent checkpoints are not yet supported in this checkout ({err})") from err
-    raise ValueError(f"cannot read {path}: checkpoint format not yet supported "
-                     f"({load_checkpoint, SAC, SACConfig})")
+        raise ValueError(f"eor agent checkpoints are not supported without the agents package ({err})") from err
+    try:
+        obj = load_checkpoint(path)
+    except Exception as err:  # torch raises many kinds of errors on a file that is not a checkpoint
+        raise ValueError(f"cannot load {path} as an eor checkpoint: {err}") from err
+    found = _sac_state(obj)
+    if found is None:
+        keys = sorted(obj) if isinstance(obj, dict) else type(obj).__name__
+        raise ValueError(f"{path} holds no eor SAC agent (a SAC state_dict, an MBPO checkpoint or an "
+                         f"eor-actor-v1 policy file); found {keys}")
+    config, actor = found
+    known = {f.name for f in fields(SACConfig)}
+    sac = SAC(SACConfig(**{**{k: v for k, v in config.items() if k in known}, "device": "cpu"}), seed=0)
+    sac.actor.load_state_dict(actor)
+    sac.actor.eval()
+    return lambda obs: sac.act(obs, deterministic=True)
 
 
 def as_policy(policy) -> Policy:
@@ -230,9 +254,16 @@ def make_vector_env(env_id: str, num_envs: int):
 
     from . import registration
     registration.register_all()
-    spec = gym.spec(env_id)
+    try:
+        spec = gym.spec(env_id)
+    except gym.error.Error as err:
+        raise ValueError(f"unknown env id {env_id!r}: {err}") from err
     mode = "vector_entry_point" if spec.vector_entry_point is not None else "sync"
-    return gym.make_vec(env_id, num_envs=num_envs, vectorization_mode=mode)
+    env = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode=mode)
+    if not isinstance(env.single_action_space, gym.spaces.Box):
+        env.close()
+        raise ValueError(f"{env_id} has {env.single_action_space}; eor evaluates continuous (Box) actions only")
+    return env
 
 
 def run_episodes(policy: Policy, env, first_seed: int, episodes: int, progress=None,
@@ -318,17 +349,22 @@ def _describe(policy) -> str:
 
 
 # ----------------------------------------------------------------------------- CLI
-def write_json_atomic(path: str | os.PathLike, obj) -> Path:
-    """Write `obj` as JSON to a temp file beside `path`, then rename it over `path`."""
+def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
+    """Write `text` to a temp file beside `path`, then rename it over `path` (never a torn file)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     try:
-        tmp.write_text(json.dumps(obj, indent=2, allow_nan=False) + "\n")
+        tmp.write_text(text, encoding="utf-8")
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
     return path
+
+
+def write_json_atomic(path: str | os.PathLike, obj) -> Path:
+    """`obj` as indented JSON (NaN refused), written atomically."""
+    return write_text_atomic(path, json.dumps(obj, indent=2, allow_nan=False) + "\n")
 
 
 def add_parser(subparsers, command: str) -> None:
@@ -348,7 +384,8 @@ def add_parser(subparsers, command: str) -> None:
 
 
 def _run(args) -> int:
-    sys.path.insert(0, os.getcwd())  # so that --policy mymodule:attr finds the user's own files
+    if os.getcwd() not in sys.path:
+        sys.path.insert(0, os.getcwd())  # so that --policy mymodule:attr finds the user's own files
     policy = args.policy[0] if len(args.policy) == 1 else args.policy
     try:
         result = evaluate(policy, args.env_id, args.dataset_id, args.episodes, args.seeds,

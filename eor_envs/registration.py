@@ -22,14 +22,35 @@ def _register_gridworld() -> None:
         vector_entry_point="eor_envs.gridworld.env:make_rollout_vector_env",
         kwargs={"rollout_length": 10},
     )
+    # Variant (agents study): k = 5, so the goal's y = 8 lies outside the 5-step reach box [-7, 7]^2.
+    gym.register(
+        id="eor/GridWorldRolloutK5-v0",
+        entry_point="eor_envs.gridworld.env:make_rollout_env",
+        vector_entry_point="eor_envs.gridworld.env:make_rollout_vector_env",
+        kwargs={"rollout_length": 5},
+    )
 
 
 def _register_mujoco_oracle() -> None:
     """eor/{Hopper,HalfCheetah,Walker2d}Oracle-v0: k-step rollouts in the true simulator."""
+    for prefix, task in (("Hopper", "hopper"), ("HalfCheetah", "halfcheetah"), ("Walker2d", "walker2d")):
+        gym.register(
+            id=f"eor/{prefix}Oracle-v0",
+            entry_point="eor_envs.mujoco.oracle:make_oracle_env",
+            vector_entry_point="eor_envs.mujoco.oracle:make_oracle_vector_env",
+            kwargs={"task": task, "rollout_length": 5},
+        )
 
 
 def _register_learned_models() -> None:
     """eor/{Hopper,HalfCheetah,Walker2d}Model-v0: k-step rollouts in a learned ensemble."""
+    for name, task in (("Hopper", "hopper"), ("HalfCheetah", "halfcheetah"), ("Walker2d", "walker2d")):
+        gym.register(
+            id=f"eor/{name}Model-v0",
+            entry_point="eor_envs.learned.env:make_model_env",
+            vector_entry_point="eor_envs.learned.env:make_model_vector_env",
+            kwargs={"task": task, "rollout_length": 5, "penalty": None, "penalty_coef": 1.0},
+        )
 
 
 def register_all() -> None:

@@ -70,15 +70,22 @@ def episode_rng(seed: int, index: int) -> tuple[np.random.Generator, int]:
     return rng, int(rng.integers(0, 2**31 - 1))
 
 
-def collect_episodes(make_env: Callable[[], gym.Env], policy: BatchedPolicy, num_transitions: int, seed: int,
-                     num_envs: int = 16, state_fn: Callable[[gym.Env], dict] | None = None) -> list[Episode]:
-    """Shortest prefix of episodes 0, 1, ... (seeded by `seed`) with >= `num_transitions` transitions.
+def collect_episodes(make_env: Callable[[], gym.Env], policy: BatchedPolicy, num_transitions: int | None,
+                     seed: int, num_envs: int = 16, state_fn: Callable[[gym.Env], dict] | None = None,
+                     num_episodes: int | None = None) -> list[Episode]:
+    """Shortest prefix of episodes 0, 1, ... (seeded by `seed`) with >= `num_transitions` transitions,
+    or exactly episodes 0 .. `num_episodes` - 1 when that is given instead.
 
     `make_env` builds one env (with its TimeLimit); `state_fn(env)`, if given, is recorded in the
     episode's infos at every observation (e.g. :func:`mujoco_state`).
     """
-    if num_transitions < 1:
-        raise ValueError(f"num_transitions must be >= 1, got {num_transitions}")
+    if (num_transitions is None) == (num_episodes is None):
+        raise ValueError("give exactly one of num_transitions and num_episodes")
+    if (num_transitions is not None and num_transitions < 1) or (num_episodes is not None and num_episodes < 1):
+        raise ValueError(f"need a positive target, got num_transitions={num_transitions}, "
+                         f"num_episodes={num_episodes}")
+    if num_episodes is not None:
+        num_envs = min(num_envs, num_episodes)
     if num_envs < 1:
         raise ValueError(f"num_envs must be >= 1, got {num_envs}")
     envs = [make_env() for _ in range(num_envs)]
@@ -98,10 +105,13 @@ def collect_episodes(make_env: Callable[[], gym.Env], policy: BatchedPolicy, num
         slots[j], obs[j] = (next_index, ep, rng), o
         next_index += 1
 
+    def complete() -> bool:
+        return prefix_end >= num_episodes if num_episodes is not None else prefix_steps >= num_transitions
+
     try:
         for j in range(num_envs):
             start(j)
-        while prefix_steps < num_transitions:
+        while not complete():
             live = [j for j in range(num_envs) if slots[j] is not None]
             acts = policy.sample(np.stack([obs[j] for j in live]), [slots[j][2] for j in live])
             for row, j in enumerate(live):
@@ -118,12 +128,12 @@ def collect_episodes(make_env: Callable[[], gym.Env], policy: BatchedPolicy, num
                 if term or trunc:
                     done[index] = ep
                     slots[j] = None
-            while prefix_end in done and prefix_steps < num_transitions:  # grow the finished prefix
+            while prefix_end in done and not complete():  # grow the finished prefix
                 prefix_steps += len(done[prefix_end])
                 prefix_end += 1
-            if prefix_steps < num_transitions:  # keep every env busy until the prefix is long enough
+            if not complete():  # keep every env busy until the prefix is long enough
                 for j in range(num_envs):
-                    if slots[j] is None:
+                    if slots[j] is None and (num_episodes is None or next_index < num_episodes):
                         start(j)
     finally:
         for env in envs:

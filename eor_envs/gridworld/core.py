@@ -45,27 +45,24 @@ class GridWorldParams:
 DEFAULT_PARAMS = GridWorldParams()
 
 
+def _validate(x, name: str, dim: int, num: int | None) -> np.ndarray:
+    a = np.asarray(x, dtype=np.float64)
+    if a.ndim != 2 or a.shape[1] != dim or (num is not None and a.shape[0] != num):
+        raise ValueError(f"{name} must have shape [{num if num is not None else 'n'}, {dim}], got {a.shape}")
+    if not np.isfinite(a).all():
+        bad = tuple(np.argwhere(~np.isfinite(a))[0])
+        raise ValueError(f"{name} must be finite; got {a[bad]} at index {bad}")
+    return a
+
+
 def validate_actions(actions, num: int | None = None) -> np.ndarray:
     """Return `actions` as a float64 array of shape [num, 2]; raise ValueError on bad input."""
-    a = np.asarray(actions, dtype=np.float64)
-    expected = f"[{num if num is not None else 'n'}, {ACTION_DIM}]"
-    if a.ndim != 2 or a.shape[1] != ACTION_DIM or (num is not None and a.shape[0] != num):
-        raise ValueError(f"actions must have shape {expected}, got {a.shape}")
-    if not np.isfinite(a).all():
-        bad = np.argwhere(~np.isfinite(a))[0]
-        raise ValueError(f"actions must be finite; got {a[tuple(bad)]} at index {tuple(bad)}")
-    return a
+    return _validate(actions, "actions", ACTION_DIM, num)
 
 
 def validate_states(states, num: int | None = None) -> np.ndarray:
     """Return `states` as a float64 array of shape [num, 2]; raise ValueError on bad input."""
-    s = np.asarray(states, dtype=np.float64)
-    expected = f"[{num if num is not None else 'n'}, {STATE_DIM}]"
-    if s.ndim != 2 or s.shape[1] != STATE_DIM or (num is not None and s.shape[0] != num):
-        raise ValueError(f"states must have shape {expected}, got {s.shape}")
-    if not np.isfinite(s).all():
-        raise ValueError("states must be finite")
-    return s
+    return _validate(states, "states", STATE_DIM, num)
 
 
 def step(states: np.ndarray, actions: np.ndarray, params: GridWorldParams = DEFAULT_PARAMS,

@@ -4,13 +4,17 @@ One step, for observations s [n, obs_dim] and actions a [n, act_dim] (MOPO / Off
   1. every member i predicts mean_i and logvar_i of (s' - s, r); std_i = exp(logvar_i / 2);
   2. each row picks one elite uniformly (`rng.integers`), then draws noise ~ N(0, 1) of size
      [n, obs_dim + 1] (`rng.standard_normal`, float32), in that order, from the env's seeded
-     Generator, so seeded rollouts are reproducible; (s', r) = (s, 0) + mean_e + std_e * noise;
+     Generator, so seeded rollouts are reproducible; (s', r) = (s, 0) + mean_e + std_e * noise
+     (the network runs in float32 or bf16; s + delta is added in float64);
   3. terminated = the task's `termination_from_obs(s')`;
   4. reward = r - penalty_coef * penalty(means, stds) when a penalty is named (see :mod:`.penalties`).
 
 `info` carries `unpenalized_reward` [n], `penalty` [n] (zeros when no penalty is named),
-`member_means` [n, E, obs_dim + 1] (each member's predicted mean of (s', r)) and `elite` [n]
+`member_means` [n, E, obs_dim + 1] float32 (each member's predicted mean of (s', r)) and `elite` [n]
 (the member sampled). Rows are evaluated in chunks to bound memory.
+
+`deterministic=True` replaces step 2 by the average of the elites' means (no randomness drawn):
+a diagnostic mode, not the MOPO model.
 """
 
 from __future__ import annotations
@@ -34,7 +38,7 @@ class LearnedModelDynamics:
     def __init__(self, model: GaussianEnsemble, termination_fn: Callable[[np.ndarray], np.ndarray],
                  penalty: str | None = None, penalty_coef: float = 1.0, dtype: str = "float32",
                  observe_fn: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
-                 chunk_size: int = 8192):
+                 chunk_size: int = 1024, deterministic: bool = False):
         if dtype not in DTYPES:
             raise ValueError(f"dtype must be one of {sorted(DTYPES)}, got {dtype!r}")
         if not np.isfinite(penalty_coef):
@@ -58,6 +62,7 @@ class LearnedModelDynamics:
         self.penalty_coef = float(penalty_coef)
         self.chunk_size = int(chunk_size)
         self.dtype = dtype
+        self.deterministic = bool(deterministic)
         self.single_observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(self.obs_dim,), dtype=np.float64)
         # All eor MuJoCo tasks have ctrlrange [-1, 1]; MuJoCo clips controls to it, and so does this.
         self.single_action_space = gym.spaces.Box(-1.0, 1.0, shape=(self.act_dim,), dtype=np.float32)
@@ -71,9 +76,11 @@ class LearnedModelDynamics:
         return np.clip(a, self.single_action_space.low, self.single_action_space.high)
 
     def states_from_options(self, options: dict, num: int) -> np.ndarray | None:
-        """`{"observations": [n, obs_dim]}`, or the oracle's `{"qpos", "qvel"}` (observed with the task)."""
-        if "observations" in options:
-            obs = np.asarray(options.pop("observations"), dtype=np.float64)
+        """`{"observations" or "states": [n, obs_dim]}` (state = observation here), or the oracle's
+        `{"qpos", "qvel"}` (observed with the task), so that oracle and model envs share start states."""
+        key = next((k for k in ("observations", "states") if k in options), None)
+        if key is not None:
+            obs = np.asarray(options.pop(key), dtype=np.float64)
         elif "qpos" in options and "qvel" in options and self.observe_fn is not None:
             obs = self.observe_fn(options.pop("qpos"), options.pop("qvel"))
         else:
@@ -88,26 +95,42 @@ class LearnedModelDynamics:
         return states
 
     @torch.inference_mode()
-    def predict(self, obs: np.ndarray, actions: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
-        """Members' (means, stds) of (s', r), each [E, n, obs_dim + 1] float32 (s' = s + delta)."""
+    def predict_deltas(self, obs: np.ndarray, actions: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        """Members' (means, stds) of the targets (s' - s, r), each [E, n, obs_dim + 1] float32."""
         x = torch.from_numpy(np.concatenate([obs, actions], axis=1).astype(np.float32))
         means, stds = [], []
         for start in range(0, len(x), self.chunk_size):
             mean, logvar = self.model(x[start:start + self.chunk_size])
-            mean[..., :self.obs_dim] += x[start:start + self.chunk_size, :self.obs_dim]
             means.append(mean)
             stds.append(torch.exp(0.5 * logvar))
         return torch.cat(means, dim=1), torch.cat(stds, dim=1)
 
+    def predict(self, obs: np.ndarray, actions: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        """Members' (means, stds) of (s', r), each [E, n, obs_dim + 1] float32."""
+        deltas, stds = self.predict_deltas(obs, actions)
+        return self._add_obs(deltas, obs), stds
+
+    def _add_obs(self, deltas: torch.Tensor, obs: np.ndarray) -> torch.Tensor:
+        means = deltas.clone()
+        means[..., :self.obs_dim] += torch.from_numpy(np.asarray(obs, dtype=np.float32))
+        return means
+
     def step(self, states, actions, rng: np.random.Generator):
         n = len(states)
-        means, stds = self.predict(states, actions)
-        elite = self.elites[rng.integers(0, len(self.elites), size=n)]
-        noise = torch.from_numpy(rng.standard_normal((n, self.obs_dim + 1), dtype=np.float32))
-        rows = torch.arange(n)
-        sample = means[elite, rows] + stds[elite, rows] * noise
-        next_obs = sample[:, :self.obs_dim].double().numpy()
-        reward = sample[:, self.obs_dim].double().numpy()
+        deltas, stds = self.predict_deltas(states, actions)
+        if self.deterministic:
+            elite = np.full(n, -1)
+            sample = deltas[torch.from_numpy(self.elites)].mean(dim=0)
+        else:
+            elite = self.elites[rng.integers(0, len(self.elites), size=n)]
+            noise = torch.from_numpy(rng.standard_normal((n, self.obs_dim + 1), dtype=np.float32))
+            rows = torch.arange(n)
+            sample = deltas[elite, rows] + stds[elite, rows] * noise
+        sample = sample.double().numpy()
+        # s' = s + delta in float64: the state keeps its precision (no float32 round trip per step).
+        next_obs = np.asarray(states, dtype=np.float64) + sample[:, :self.obs_dim]
+        reward = sample[:, self.obs_dim]
+        means = self._add_obs(deltas, states)
         if self.penalty_fn is None:
             penalty = np.zeros(n)
             penalized = reward
@@ -116,7 +139,7 @@ class LearnedModelDynamics:
             penalized = reward - self.penalty_coef * penalty
         terminated = np.asarray(self.termination_fn(next_obs), dtype=bool)
         info = {"unpenalized_reward": reward, "penalty": penalty,
-                "member_means": means.permute(1, 0, 2).numpy().astype(np.float64), "elite": elite}
+                "member_means": means.permute(1, 0, 2).numpy(), "elite": elite}
         return next_obs, penalized, terminated, info
 
     def edge_of_reach(self, next_states, k, starts):

@@ -82,9 +82,10 @@ class EnsembleLinear(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         # x is [E, n, in] (one batch per member) or [n, in] (the same inputs for every member).
-        if x.dim() == 2:
-            return torch.matmul(x, self.weight) + self.bias
-        return torch.baddbmm(self.bias, x, self.weight)
+        # bmm then an in-place bias add: measured faster than baddbmm, which first copies the
+        # broadcast bias into the output.
+        out = torch.matmul(x, self.weight) if x.dim() == 2 else torch.bmm(x, self.weight)
+        return out.add_(self.bias)
 
     def decay_loss(self) -> torch.Tensor:
         return self.weight_decay * 0.5 * (self.weight ** 2).sum()
@@ -129,8 +130,9 @@ class GaussianEnsemble(nn.Module):
         """
         x = (inputs - self.input_mean) / self.input_std
         x = x.to(self.layers[0].weight.dtype)
+        inplace = not torch.is_grad_enabled()  # no autograd graph: reuse each layer's output buffer
         for layer in self.layers[:-1]:
-            x = F.silu(layer(x))
+            x = F.silu(layer(x), inplace=inplace)
         out = self.layers[-1](x).float()
         d = self.config.target_dim
         mean, logvar = out[..., :d], out[..., d:]
@@ -149,4 +151,4 @@ class GaussianEnsemble(nn.Module):
     def flops_per_sample(self) -> int:
         """Multiply-add FLOPs (2 per MAC) of one forward of every member on one input."""
         dims = (self.config.input_dim, *self.config.hidden, 2 * self.config.target_dim)
-        return 2 * self.config.num_members * sum(a * b for a, b in zip(dims[:-1], dims[1:]))
+        return 2 * self.config.num_members * sum(a * b for a, b in zip(dims[:-1], dims[1:], strict=True))

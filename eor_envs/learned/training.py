@@ -75,6 +75,8 @@ class TrainResult:
     holdout_nll: np.ndarray  # [E]
     initial_holdout_nll: np.ndarray  # [E] before any training
     samples_per_s: float  # training transitions per second (each through all members, fwd + bwd)
+    num_holdout: int
+    num_train: int
 
 
 def make_training_arrays(transitions: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -181,11 +183,11 @@ def train_ensemble(transitions: dict[str, np.ndarray], config: TrainConfig = Tra
             mse, nll = holdout_scores(model, hold_x, hold_y)
             improved = mse < best_mse * (1.0 - config.improvement_threshold)
             mask = torch.from_numpy(improved)
-            for p, best in zip(model.member_parameters(), best_params):
+            for p, best in zip(model.member_parameters(), best_params, strict=True):
                 best[mask] = p.detach()[mask]
             best_mse = np.where(improved, mse, best_mse)
             since_update = 0 if improved.any() else since_update + 1
-            record = {"epoch": epoch, "train_loss": float(loss), "holdout_mse": mse.tolist(),
+            record = {"epoch": epoch, "train_loss": float(loss.detach()), "holdout_mse": mse.tolist(),
                       "holdout_nll": nll.tolist(), "improved": improved.tolist(), "since_update": since_update}
             history.append(record)
             if ckpt is not None:
@@ -203,7 +205,7 @@ def train_ensemble(transitions: dict[str, np.ndarray], config: TrainConfig = Tra
         bar.close()
 
     with torch.no_grad():  # every member keeps its best held-out weights
-        for p, best in zip(model.member_parameters(), best_params):
+        for p, best in zip(model.member_parameters(), best_params, strict=True):
             p.copy_(best)
     mse, nll = holdout_scores(model, hold_x, hold_y)
     model.set_elites(np.argsort(mse, kind="stable")[:config.num_elites])
@@ -212,7 +214,8 @@ def train_ensemble(transitions: dict[str, np.ndarray], config: TrainConfig = Tra
         os.remove(ckpt)
     return TrainResult(model=model, history=history, holdout_mse=mse, holdout_nll=nll,
                        initial_holdout_nll=init_nll,
-                       samples_per_s=n_train * epoch / train_time if train_time > 0 else float("nan"))
+                       samples_per_s=n_train * epoch / train_time if train_time > 0 else float("nan"),
+                       num_holdout=n_hold, num_train=n_train)
 
 
 def _finished(history: list, since_update: int, epoch: int, config: TrainConfig) -> bool:

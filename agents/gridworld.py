@@ -1,0 +1,170 @@
+"""One grid-world training run of the study: SAC, SAC-OraclePatch or RAVL on k-step rollouts from
+mu0 in the TRUE grid-world dynamics (paper sections 5 and 7.1), with the diagnostics of
+`agents.gridworld_diagnostics`, resumable from `run_dir/checkpoint.pt`.
+
+Environments: k = 10 is the paper's `eor/GridWorldRollout-v0`; k = 5 is the named variant
+`eor/GridWorldRolloutK5-v0` (goal outside the 5-step reach box); other k use the base id with
+`rollout_length=k` and are labelled "k=<k>" in every output.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import eor_envs  # noqa: F401  (registers the ids)
+from eor_envs.gridworld.core import GridWorldParams
+
+from .common.checkpoint import save_checkpoint
+from .common.seeding import limit_threads, seed_everything
+from .gridworld_diagnostics import GridWorldDiagnostics
+from .mbpo import MBPO, MBPOConfig
+from .oracle_patch import OraclePatch
+from .sac import SAC, SACConfig
+
+ENV_IDS = {10: "eor/GridWorldRollout-v0", 5: "eor/GridWorldRolloutK5-v0"}
+AGENTS = ("sac", "oracle", "ravl")
+
+
+@dataclass(frozen=True)
+class GridRunSpec:
+    """Everything that defines one run (also its directory name via `run_name`)."""
+
+    agent: str = "sac"  # sac | oracle | ravl
+    k: int = 5
+    num_critics: int = 2
+    eta: float = 0.0
+    hidden: int = 64
+    layers: int = 3
+    num_rollouts: int = 50_000
+    updates_per_epoch: int = 1000
+    buffer_retain_epochs: int = 5
+    epochs: int = 40
+    seed: int = 0
+    target_entropy: float | None = None
+    lr: float = 3e-4
+    batch_size: int = 256
+    patch_every: int = 0
+    diag_every: int = 5
+    checkpoint_every: int = 5
+    goal: tuple[float, float] = (4.0, 8.0)
+
+    def __post_init__(self):
+        if self.agent not in AGENTS:
+            raise ValueError(f"agent must be one of {AGENTS}, got {self.agent!r}")
+        if self.agent == "ravl" and self.num_critics < 2:
+            raise ValueError("ravl needs num_critics >= 2")
+
+    @property
+    def env_id(self) -> str:
+        return ENV_IDS.get(self.k, "eor/GridWorldRollout-v0")
+
+    @property
+    def run_name(self) -> str:
+        name = f"{self.agent}_k{self.k}_N{self.num_critics}_eta{self.eta:g}_w{self.hidden}_r{self.num_rollouts}" \
+               f"_G{self.updates_per_epoch}_s{self.seed}"
+        if self.target_entropy is not None:
+            name += f"_te{self.target_entropy:g}"
+        if self.goal != (4.0, 8.0):
+            name += f"_g{self.goal[0]:g},{self.goal[1]:g}"
+        return name
+
+    @property
+    def label(self) -> str:
+        base = {"sac": "SAC", "oracle": "SAC-OraclePatch", "ravl": f"RAVL (N={self.num_critics}, eta={self.eta:g})"}
+        return f"{base[self.agent]} [k={self.k}]"
+
+
+def make_env(spec: GridRunSpec):
+    kwargs = {} if spec.k in ENV_IDS else {"rollout_length": spec.k}
+    if spec.goal != (4.0, 8.0):
+        kwargs["goal"] = spec.goal
+    return gym.make_vec(spec.env_id, num_envs=spec.num_rollouts, vectorization_mode="vector_entry_point", **kwargs)
+
+
+def sac_config_for(spec: GridRunSpec, device: str = "cpu", autocast_bf16: bool = False) -> SACConfig:
+    return SACConfig(obs_dim=2, act_dim=2, num_critics=spec.num_critics, eta=spec.eta, hidden=spec.hidden,
+                     layers=spec.layers, lr=spec.lr, batch_size=spec.batch_size, target_entropy=spec.target_entropy,
+                     device=device, autocast_bf16=autocast_bf16)
+
+
+def run_gridworld(spec: GridRunSpec, out_dir: str | Path, device: str = "cpu", resume: bool = True,
+                  show_progress: bool = False, threads: int = 1, autocast_bf16: bool = False) -> Path:
+    """Train one run into `out_dir/<run_name>/` (metrics.csv, history.pt, spec.json). Returns that dir."""
+    limit_threads(threads)
+    seed_everything(spec.seed)
+    run_dir = Path(out_dir) / spec.run_name
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "spec.json").write_text(json.dumps({**asdict(spec), "label": spec.label, "env_id": spec.env_id,
+                                                   "device": device}, indent=1))
+    env = make_env(spec)
+    params = GridWorldParams(goal=spec.goal)
+    agent = SAC(sac_config_for(spec, device, autocast_bf16), seed=spec.seed)
+    hook = OraclePatch(params, spec.k) if spec.agent == "oracle" else None
+    cfg = MBPOConfig(epochs=spec.epochs, num_rollouts=spec.num_rollouts, updates_per_epoch=spec.updates_per_epoch,
+                     buffer_retain_epochs=spec.buffer_retain_epochs, patch_every=spec.patch_every,
+                     checkpoint_every=spec.checkpoint_every)
+    trainer = MBPO(agent, env, cfg, seed=spec.seed, patch_hook=hook, batch_size=spec.batch_size, device=device)
+    diag = GridWorldDiagnostics(params, spec.k, seed=spec.seed, every=spec.diag_every)
+    t0, c0 = time.time(), time.process_time()
+
+    def on_epoch(tr, row):
+        out = diag(tr, row)
+        # wall time depends on how busy a shared machine is; CPU time of this process does much less.
+        out["wall_s"] = time.time() - t0
+        out["cpu_s"] = time.process_time() - c0
+        if show_progress:
+            print(f"[{spec.run_name}] epoch {row['epoch']}: return {out['return_mean']:.2f} "
+                  f"meanQ {out['q_mean']:.1f} edge {out['edge_share_buffer']:.4f} "
+                  f"final ({out['final_x']:.1f},{out['final_y']:.1f}) alpha {row['alpha']:.3g}", flush=True)
+        return out
+
+    # The diagnostics' history and RNG are checkpointed with the run, so a resumed run is identical.
+    extra: dict = {}
+    state_holder = _DiagState(diag, extra)
+    trainer.run(run_dir, on_epoch=state_holder.wrap(on_epoch), resume=resume, extra_state=extra)
+    state_holder.sync()
+    save_checkpoint(run_dir / "history.pt", {"history": diag.history, "spec": asdict(spec),
+                                             "final_policy": policy_grid(agent)})
+    return run_dir
+
+
+class _DiagState:
+    """Keeps the diagnostics' RNG and history inside MBPO's checkpointed `extra_state` dict."""
+
+    def __init__(self, diag: GridWorldDiagnostics, extra: dict):
+        self.diag, self.extra, self.loaded = diag, extra, False
+
+    def sync(self) -> None:
+        if not self.loaded and "diag_rng" in self.extra:  # resumed: restore before the first new epoch
+            self.diag.rng.bit_generator.state = self.extra["diag_rng"]
+            self.diag.history = self.extra["diag_history"]
+        self.loaded = True
+        self.extra["diag_rng"] = self.diag.rng.bit_generator.state
+        self.extra["diag_history"] = self.diag.history
+
+    def wrap(self, fn):
+        def inner(tr, row):
+            if not self.loaded:
+                self.sync()
+            out = fn(tr, row)
+            self.extra["diag_rng"] = self.diag.rng.bit_generator.state
+            return out
+        return inner
+
+
+def policy_grid(agent, lim: float = 14.0, n: int = 15) -> dict[str, np.ndarray]:
+    """The deterministic policy on an n x n grid over [-lim, lim]^2 (the quiver plots)."""
+    xs = np.linspace(-lim, lim, n)
+    gx, gy = np.meshgrid(xs, xs)
+    pts = np.stack([gx.ravel(), gy.ravel()], axis=1)
+    return {"points": pts, "actions": agent.act(pts)}
+
+
+def with_seed(spec: GridRunSpec, seed: int) -> GridRunSpec:
+    return replace(spec, seed=seed)

@@ -1,0 +1,56 @@
+"""SAC-OraclePatch (paper section 5.3): Bellman targets at edge-of-reach next states use the TRUE
+value of the current policy instead of the critic's estimate.
+
+Cheaper scheme (a Monte Carlo value per minibatch would cost ~500 policy steps per update):
+the true values of ALL edge-of-reach next states in the retained buffer are recomputed with the
+current policy at the start of every epoch (after that epoch's rollouts are added) and, if
+`MBPOConfig.patch_every` > 0, every `patch_every` updates. Between refreshes a patched value is
+that of a policy at most `patch_every` (else `updates_per_epoch`) updates old.
+
+What is patched in: V^pi(s') of the stochastic policy, one Monte Carlo rollout per state
+(`samples`), truncated after T steps with T chosen so that the tail gamma^T/(1-gamma) <= tail_tol
+(`eor_envs.gridworld.values.policy_value`). It is the plain (not entropy-augmented) value; the
+entropy bonus is small once alpha has been tuned down. Only transitions whose next state is
+edge-of-reach (exact, `eor_envs.gridworld.core.edge_of_reach`, for the env's k and start box)
+and not terminal are patched; all others keep SAC's own target.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from eor_envs.gridworld.core import GridWorldParams, edge_of_reach
+from eor_envs.gridworld.values import policy_value
+
+
+class OraclePatch:
+    """Value-patch hook for :class:`agents.mbpo.MBPO` on the grid world."""
+
+    fields = {"patch_mask": ((), bool), "patch_value": ((), np.float32)}
+
+    def __init__(self, params: GridWorldParams, rollout_length: int, tail_tol: float = 0.5, samples: int = 1):
+        if rollout_length < 1 or tail_tol <= 0 or samples < 1:
+            raise ValueError(f"invalid OraclePatch: k={rollout_length}, tail_tol={tail_tol}, samples={samples}")
+        self.params, self.k, self.tail_tol, self.samples = params, int(rollout_length), tail_tol, int(samples)
+        self.total_patched = 0  # over all refreshes (for the share patched over training)
+        self.total_seen = 0
+
+    def edge_mask(self, arrays: dict[str, np.ndarray]) -> np.ndarray:
+        """Transitions whose next state is edge-of-reach and not terminal."""
+        nxt = arrays["next_obs"].astype(np.float64)
+        return edge_of_reach(nxt, self.k, self.params) & (arrays["done"] == 0)
+
+    def refresh(self, arrays: dict[str, np.ndarray], agent) -> dict[str, float]:
+        mask = self.edge_mask(arrays)
+        arrays["patch_mask"][:] = mask
+        arrays["patch_value"][:] = 0.0
+        if mask.any():
+            def policy(s):
+                return agent.act(s, deterministic=False)
+            values = policy_value(policy, arrays["next_obs"][mask].astype(np.float64), self.params,
+                                  tail_tol=self.tail_tol, samples=self.samples)
+            arrays["patch_value"][mask] = values.astype(np.float32)
+        self.total_patched += int(mask.sum())
+        self.total_seen += len(mask)
+        return {"patched_share": float(mask.mean()), "patched_states": int(mask.sum()),
+                "patched_value_mean": float(arrays["patch_value"][mask].mean()) if mask.any() else float("nan")}

@@ -1,0 +1,173 @@
+"""`eor reproduce gridworld`: the edge-of-reach experiment of the paper (sections 5, 7.1; figures
+2-4) on the grid world, measured, with figures, a results table and a plain-words summary in
+`runs/gridworld/`.
+
+Presets (every number below is a default of the command and printed into the outputs):
+  demo   k = 5 variant `eor/GridWorldRolloutK5-v0` (the goal's y = 8 lies outside the 5-step reach
+         box), width 64, 1 seed, SAC vs SAC-OraclePatch vs RAVL; sized to finish in <= 15 min on
+         2 cores (one run per core).
+  paper  the paper's stated setting k = 10 (`eor/GridWorldRollout-v0`), table 6's 50,000 rollouts
+         per epoch, width 256, and the k = 5 variant beside it; 3 seeds. Hours on a CPU.
+Runs resume from their checkpoints (`--no-resume` to start over).
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from .gridworld import GridRunSpec, run_gridworld
+
+PRESETS: dict[str, dict] = {
+    "demo": {"ks": (5,), "seeds": 1, "epochs": 30, "hidden": 64, "num_rollouts": 50_000, "updates": 1000,
+             "ravl": (10, 1.0)},
+    "paper": {"ks": (10, 5), "seeds": 3, "epochs": 150, "hidden": 256, "num_rollouts": 50_000, "updates": 1000,
+              "ravl": (10, 1.0)},
+}
+
+
+def build_specs(args) -> list[GridRunSpec]:
+    p = PRESETS[args.preset]
+    epochs = args.epochs or p["epochs"]
+    seeds = args.seeds or p["seeds"]
+    n_ravl, eta_ravl = args.ravl_critics or p["ravl"][0], p["ravl"][1] if args.ravl_eta is None else args.ravl_eta
+    specs = []
+    for k in (args.k,) if args.k else p["ks"]:
+        base = GridRunSpec(k=k, hidden=args.hidden or p["hidden"], epochs=epochs,
+                           num_rollouts=args.rollouts or p["num_rollouts"],
+                           updates_per_epoch=args.updates or p["updates"])
+        for agent in args.agents.split(","):
+            spec = replace(base, agent=agent)
+            if agent == "ravl":
+                spec = replace(spec, num_critics=n_ravl, eta=eta_ravl)
+            specs += [replace(spec, seed=s) for s in range(seeds)]
+    return specs
+
+
+def _worker(job):
+    spec, out, device, resume = job
+    return str(run_gridworld(spec, out, device=device, resume=resume, show_progress=True))
+
+
+def results_table(runs: list[dict]) -> tuple[list[dict], str]:
+    """Per agent (over seeds): normalized score, final mean Q, max mean Q, Q error at edge-of-reach
+    and other states (last diagnostic), edge share of the buffer, share patched over training."""
+    by: dict[str, list[dict]] = {}
+    for r in runs:
+        by.setdefault(r["label"], []).append(r)
+    rows = []
+    for label, rs in by.items():
+        def last(key, rs=rs):
+            vals = []
+            for r in rs:
+                v = r["metrics"].get(key)
+                v = v[~np.isnan(v)] if v is not None else np.zeros(0)
+                if len(v):
+                    vals.append(v[-1])
+            return np.array(vals)
+        def fmt(vals, d=1):
+            if len(vals) == 0:
+                return "n/a"
+            return f"{vals.mean():.{d}f}" + (f" ± {vals.std():.{d}f}" if len(vals) > 1 else "")
+        patched = np.array([np.nanmean(r["metrics"]["patched_share"]) for r in rs if "patched_share" in r["metrics"]])
+        rows.append({"agent": label, "seeds": len(rs), "epochs": int(rs[0]["metrics"]["epoch"][-1]),
+                     "score": fmt(last("score")), "final_mean_q": fmt(last("q_mean")),
+                     "max_mean_q": fmt(np.array([np.nanmax(r["metrics"]["q_mean"]) for r in rs])),
+                     "q_err_edge": fmt(last("q_err_edge")), "q_err_other": fmt(last("q_err_other")),
+                     "edge_share": fmt(last("edge_share_buffer") * 100, 2) + " %",
+                     "patched": (fmt(patched * 100, 3) + " %") if len(patched) else "-",
+                     "final_state": f"({fmt(last('final_x'))}, {fmt(last('final_y'))})",
+                     "_score": last("score"), "_q": last("q_mean"), "_edge": last("edge_share_buffer"),
+                     "_qerr_edge": last("q_err_edge"), "_qerr_other": last("q_err_other")})
+    head = ["agent", "seeds", "epochs", "score", "final_mean_q", "max_mean_q", "q_err_edge", "q_err_other",
+            "edge_share", "patched", "final_state"]
+    md = "| " + " | ".join(head) + " |\n|" + "---|" * len(head) + "\n"
+    md += "".join("| " + " | ".join(str(r[h]) for h in head) + " |\n" for r in rows)
+    return rows, md
+
+
+def plain_words(rows: list[dict], bound: float = 100.0) -> str:
+    """What the run showed, derived from the measured numbers (no fixed claims)."""
+    lines = []
+    for r in rows:
+        score, q = r["_score"].mean(), r["_q"].mean()
+        learned = "learned the task" if score >= 50 else ("partly learned" if score >= 10 else "did not learn")
+        bounded = (f"its mean Q ({q:.0f}) EXCEEDS the bound {bound:.0f} that no true value can exceed "
+                   f"(overestimation)" if q > bound else f"its mean Q ({q:.0f}) stays below the bound {bound:.0f}")
+        s = f"- {r['agent']}: normalized score {score:.1f} ({learned}); {bounded}"
+        if len(r["_qerr_edge"]):
+            s += (f"; at edge-of-reach next states its target value errs by {r['_qerr_edge'].mean():+.1f} "
+                  f"vs {np.nanmean(r['_qerr_other']):+.1f} elsewhere")
+        s += f"; {100 * r['_edge'].mean():.2f} % of buffer next states are edge-of-reach; policy ends near " \
+             f"{r['final_state']}."
+        lines.append(s)
+    return "\n".join(lines)
+
+
+def reproduce_gridworld(args) -> int:
+    from eor_envs.gridworld.core import GridWorldParams
+
+    from .gridworld_plots import figure2, figure3, figure4, load_runs
+
+    out = Path(args.out)
+    specs = build_specs(args)
+    print(f"eor reproduce gridworld --preset {args.preset}: {len(specs)} runs into {out}/ with {args.jobs} "
+          f"parallel job(s), one core each")
+    for s in specs:
+        print(f"  {s.run_name}: {s.label}, epochs={s.epochs}, rollouts/epoch={s.num_rollouts}, "
+              f"updates/epoch={s.updates_per_epoch}, width={s.hidden}x{s.layers}")
+    jobs = [(s, out, args.device, not args.no_resume) for s in specs]
+    if args.jobs > 1 and len(jobs) > 1:
+        with mp.get_context("spawn").Pool(min(args.jobs, len(jobs))) as pool:
+            dirs = pool.map(_worker, jobs, chunksize=1)
+    else:
+        dirs = [_worker(j) for j in jobs]
+    runs = load_runs([Path(d) for d in dirs])
+    report = []
+    for k in sorted({s.k for s in specs}, reverse=True):
+        ks = [r for r in runs if r["spec"]["k"] == k]
+        groups: dict[str, list[dict]] = {}
+        for r in ks:
+            groups.setdefault(r["label"], []).append(r)
+        params = GridWorldParams()
+        figure2(groups, out / f"figure2_k{k}.png", k, params)
+        figure3(groups, out / f"figure3_k{k}.png")
+        figure4(groups, out / f"figure4_k{k}.png", k, params)
+        rows, md = results_table(ks)
+        env = ks[0]["spec"]["env_id"]
+        report.append(f"## k = {k} ({env})\n\n{md}\n{plain_words(rows)}\n")
+    text = ("# eor reproduce gridworld: results\n\nColumns: normalized score of the final deterministic policy "
+            "(100 = optimal, 0 = random); mean Q at buffer inputs (final, and max over training); Q error = "
+            "min_j Q_j(s', pi(s')) - Q^pi(s', pi(s')) at edge-of-reach / other buffer next states (last "
+            "diagnostic); share of buffer next states that are edge-of-reach (final); share of buffer "
+            "transitions patched (OraclePatch, mean over epochs); mean final state of the evaluation "
+            "episodes (goal (4, 8)).\n\n" + "\n".join(report))
+    (out / "results.md").write_text(text)
+    print("\n" + text)
+    print(f"Figures: {', '.join(sorted(p.name for p in out.glob('figure*.png')))} in {out}/")
+    return 0
+
+
+def add_parser(subparsers, command: str) -> None:
+    p = subparsers.add_parser(command, help="reproduce the paper's grid-world edge-of-reach experiment",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("experiment", choices=["gridworld"])
+    p.add_argument("--preset", choices=sorted(PRESETS), default="demo")
+    p.add_argument("--seeds", type=int, default=None, help="seeds per agent (default: preset)")
+    p.add_argument("--agents", default="sac,oracle,ravl", help="comma-separated subset of sac,oracle,ravl")
+    p.add_argument("--epochs", type=int, default=None)
+    p.add_argument("--k", type=int, default=None, help="rollout length (default: preset)")
+    p.add_argument("--hidden", type=int, default=None)
+    p.add_argument("--rollouts", type=int, default=None, help="rollouts per epoch")
+    p.add_argument("--updates", type=int, default=None, help="updates per epoch")
+    p.add_argument("--ravl-critics", type=int, default=None)
+    p.add_argument("--ravl-eta", type=float, default=None)
+    p.add_argument("--jobs", type=int, default=2, help="runs in parallel (one core each)")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--out", default="runs/gridworld")
+    p.add_argument("--no-resume", action="store_true")
+    p.set_defaults(func=reproduce_gridworld)

@@ -1,0 +1,173 @@
+"""The eor leaderboard: submission schema and validation (:mod:`.schema`), IQM statistics
+(:mod:`.stats`), rendering `leaderboard.md` (:mod:`.render`), and the commands
+
+* `eor submit --results eval.json [...] --algorithm A --track T ...`: one validated submission file;
+* `eor leaderboard build [--check]`: regenerate (or check) `leaderboard.md`;
+* `eor leaderboard validate [FILE ...]`: check submission files, reference scores included.
+
+`add_parser(subparsers, command)` is called once per command name ("submit", "leaderboard").
+Default paths are relative to the working directory (the root of an eor checkout).
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import sys
+from pathlib import Path
+
+from ..evaluation import write_json_atomic, write_text_atomic
+from .render import build_markdown, load_paper_reference, seed_scores
+from .schema import (
+    SCHEMA_VERSION,
+    TRACKS,
+    SubmissionError,
+    file_name,
+    load_submissions,
+    parse_submission,
+    trusted_reference,
+    validate_submission,
+)
+from .stats import iqm, stratified_bootstrap_ci
+
+SUBMISSIONS_DIR = Path("leaderboard/submissions")
+PAPER_REFERENCE = Path("leaderboard/paper_reference.json")
+OUTPUT = Path("leaderboard.md")
+MERGED_FIELDS = ("env_id", "dataset_id", "episodes", "num_envs", "reference_scores", "eor_version")
+
+__all__ = ["SCHEMA_VERSION", "TRACKS", "SubmissionError", "add_parser", "build", "build_markdown",
+           "file_name", "iqm", "load_paper_reference", "load_submissions", "make_submission",
+           "parse_submission", "seed_scores", "stratified_bootstrap_ci", "validate_submission"]
+
+
+def make_submission(results: list[dict], algorithm: str, track: str, code_version: str, gradient_steps: int,
+                    rollouts_collected: int, dynamics: str, hardware: str, date: str | None = None,
+                    dataset_id: str | None = None) -> dict:
+    """A validated submission from one or more `eor evaluate --json` results (their seeds are joined)."""
+    if not results:
+        raise ValueError("need at least one evaluation result")
+    first = results[0]
+    for i, r in enumerate(results):
+        for key in MERGED_FIELDS:
+            if key not in r:
+                raise SubmissionError(key, f"missing from evaluation result {i}")
+            if r[key] != first[key]:
+                raise SubmissionError(key, f"evaluation results disagree: {first[key]!r} vs {r[key]!r}")
+    if first["reference_scores"] is None or any(r.get("normalized_scores") is None for r in results):
+        raise SubmissionError("normalized_scores", "the evaluation has no normalized scores; evaluate MuJoCo "
+                              "policies with --dataset so that the reference scores are known")
+    if dataset_id is not None and first["dataset_id"] not in (None, dataset_id):
+        raise SubmissionError("dataset_id", f"the results were evaluated for {first['dataset_id']!r}, "
+                              f"not {dataset_id!r}")
+    sub = {
+        "schema_version": SCHEMA_VERSION, "algorithm": algorithm, "code_version": code_version, "track": track,
+        "dataset_id": first["dataset_id"] if dataset_id is None else dataset_id, "eval_env_id": first["env_id"],
+        "episodes": first["episodes"], "num_envs": first["num_envs"],
+        "seeds": [s for r in results for s in r["seeds"]],
+        "returns": [row for r in results for row in r["returns"]],
+        "reference_scores": dict(zip(("min", "max"), first["reference_scores"], strict=True)),
+        "normalized_scores": [row for r in results for row in r["normalized_scores"]],
+        "training_budget": {"gradient_steps": gradient_steps, "rollouts_collected": rollouts_collected,
+                            "dynamics": dynamics},
+        "hardware": hardware, "date": date or dt.datetime.now(dt.timezone.utc).date().isoformat(),
+        "eor_version": first["eor_version"],
+    }
+    return validate_submission(sub, strict_reference=True)
+
+
+def build(submissions_dir=SUBMISSIONS_DIR, paper_reference=PAPER_REFERENCE) -> str:
+    """leaderboard.md's text for the submissions in `submissions_dir`."""
+    return build_markdown(load_submissions(submissions_dir), load_paper_reference(paper_reference))
+
+
+# ----------------------------------------------------------------------------- CLI
+def add_parser(subparsers, command: str) -> None:
+    if command == "submit":
+        p = subparsers.add_parser("submit", help="write one validated leaderboard submission")
+        p.add_argument("--results", nargs="+", required=True, metavar="EVAL_JSON",
+                       help="`eor evaluate --json` outputs (one per training seed, or one with all seeds)")
+        p.add_argument("--algorithm", required=True)
+        p.add_argument("--track", required=True, choices=sorted(TRACKS))
+        p.add_argument("--code-version", required=True, help="e.g. the git commit of your agent's code")
+        p.add_argument("--gradient-steps", type=int, required=True)
+        p.add_argument("--rollouts-collected", type=int, required=True, help="0 for model-free training")
+        p.add_argument("--dynamics", required=True, choices=["true", "learned", "none"])
+        p.add_argument("--hardware", required=True, help='e.g. "1x A100" or "CPU 8 cores"')
+        p.add_argument("--date", default=None, help="YYYY-MM-DD (default: today, UTC)")
+        p.add_argument("--dataset", dest="dataset_id", default=None,
+                       help="dataset id (grid world only; MuJoCo results carry their dataset)")
+        p.add_argument("--submissions-dir", type=Path, default=SUBMISSIONS_DIR)
+        p.add_argument("--replace", action="store_true", help="overwrite this cell's existing submission")
+        p.set_defaults(func=_submit)
+    elif command == "leaderboard":
+        p = subparsers.add_parser("leaderboard", help="build or check leaderboard.md")
+        sub = p.add_subparsers(dest="action", metavar="ACTION", required=True)
+        b = sub.add_parser("build", help="regenerate leaderboard.md from the submissions")
+        b.add_argument("--submissions-dir", type=Path, default=SUBMISSIONS_DIR)
+        b.add_argument("--paper-reference", type=Path, default=PAPER_REFERENCE)
+        b.add_argument("--output", type=Path, default=OUTPUT)
+        b.add_argument("--check", action="store_true", help="write nothing; exit 1 if the output is stale")
+        b.set_defaults(func=_build)
+        v = sub.add_parser("validate", help="validate submission files (reference scores included)")
+        v.add_argument("files", nargs="*", type=Path, help="default: every file in --submissions-dir")
+        v.add_argument("--submissions-dir", type=Path, default=SUBMISSIONS_DIR)
+        v.set_defaults(func=_validate)
+    else:
+        raise ValueError(f"eor_envs.leaderboard has no command {command!r}")
+
+
+def _error(command: str, err: Exception) -> int:
+    print(f"eor {command}: error: {err}", file=sys.stderr)
+    return 2
+
+
+def _submit(args) -> int:
+    try:
+        results = [parse_submission(Path(p).read_bytes(), str(p)) for p in args.results]
+        sub = make_submission(results, args.algorithm, args.track, args.code_version, args.gradient_steps,
+                              args.rollouts_collected, args.dynamics, args.hardware, args.date, args.dataset_id)
+    except (OSError, ValueError) as err:
+        return _error("submit", err)
+    path = Path(args.submissions_dir) / file_name(sub)
+    if path.exists() and not args.replace:
+        return _error("submit", f"{path} exists (one submission per track, dataset and algorithm); "
+                                "pass --replace to overwrite it")
+    write_json_atomic(path, sub)
+    print(f"wrote {path}; now run `eor leaderboard build`")
+    return 0
+
+
+def _build(args) -> int:
+    try:
+        subs = load_submissions(args.submissions_dir)
+        text = build_markdown(subs, load_paper_reference(args.paper_reference))
+    except (OSError, ValueError) as err:
+        return _error("leaderboard build", err)
+    for sub in subs:  # the build cannot fail on a missing dataset, but it says what it could not check
+        if trusted_reference(sub["eval_env_id"], sub["dataset_id"], strict=False) is None:
+            print(f"warning: reference scores of {file_name(sub)} not checked here (no {sub['dataset_id']} "
+                  "and no shipped reference scores); `eor leaderboard validate` where they exist", file=sys.stderr)
+    if args.check:
+        current = args.output.read_text(encoding="utf-8") if args.output.exists() else None
+        if current != text:
+            print(f"{args.output} is stale: run `eor leaderboard build`", file=sys.stderr)
+            return 1
+        print(f"{args.output} is up to date")
+        return 0
+    write_text_atomic(args.output, text)
+    print(f"wrote {args.output}")
+    return 0
+
+
+def _validate(args) -> int:
+    files = args.files or sorted(p for p in Path(args.submissions_dir).glob("*.json"))
+    bad = 0
+    for path in files:
+        try:
+            sub = validate_submission(parse_submission(Path(path).read_bytes(), str(path)), strict_reference=True)
+            if file_name(sub) != Path(path).name:
+                raise ValueError(f"its content names the file {file_name(sub)!r}")
+            print(f"ok   {path}")
+        except (OSError, ValueError) as err:
+            bad += 1
+            print(f"FAIL {path}: {err}", file=sys.stderr)
+    return 1 if bad else 0

@@ -1,0 +1,281 @@
+"""The submission schema and its hand-written validator.
+
+A submission is data only: it is parsed with `json` (NaN/Infinity and duplicate keys refused), never
+executed or unpickled, and checked field by field; every error names the field. Normalized scores
+are recomputed from the raw returns and the *trusted* reference scores (grid-world constants; the
+dataset's Minari metadata) and any mismatch is rejected. One file per (track, dataset, algorithm)
+cell, named `<track>__<dataset>__<algorithm>.json` from its content.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import json
+import math
+import os
+import re
+from pathlib import Path
+
+import numpy as np
+
+from ..evaluation import (
+    DATASET_ID,
+    GRIDWORLD_ENV_ID,
+    MAX_EPISODES,
+    MAX_SEED,
+    dataset_reference_scores,
+    eval_env_for_dataset,
+    normalize,
+    reference_scores,
+)
+
+SCHEMA_VERSION = 1
+TRACKS = {  # track -> (title, dynamics allowed)
+    "gridworld": ("Grid world (eor/GridWorld-v0)", ("true", "learned", "none")),
+    "mujoco-oracle": ("MuJoCo, oracle (true) dynamics", ("true",)),
+    "mujoco-learned": ("MuJoCo, learned dynamics", ("learned",)),
+    "model-free": ("MuJoCo, model-free", ("none",)),
+}
+MAX_FILE_BYTES = 8_000_000
+MAX_SEEDS = 100
+SCORE_TOLERANCE = 1e-6  # recomputed normalized scores must agree to this (absolute) precision
+TEXT = re.compile(r"[A-Za-z0-9 .,:;_+=/()@#~-]{1,200}")  # nothing that can break a markdown table
+ALGORITHM = re.compile(r"[A-Za-z0-9][A-Za-z0-9 ._+=,()\[\]-]{0,63}")
+VERSION = re.compile(r"[0-9]+\.[0-9]+\.[0-9]+([.+-][A-Za-z0-9.+-]*)?")
+FILE_NAME = re.compile(r"[a-z0-9-]+__[a-z0-9-]+__[a-z0-9-]+\.json")
+TOP_FIELDS = ("schema_version", "algorithm", "code_version", "track", "dataset_id", "eval_env_id", "episodes",
+              "num_envs", "seeds", "returns", "reference_scores", "normalized_scores", "training_budget",
+              "hardware", "date", "eor_version")
+BUDGET_FIELDS = ("gradient_steps", "rollouts_collected", "dynamics")
+
+
+class SubmissionError(ValueError):
+    """A submission breaks the schema; the message starts with the offending field."""
+
+    def __init__(self, field: str, problem: str):
+        super().__init__(f"field {field!r}: {problem}")
+        self.field = field
+
+
+# ----------------------------------------------------------------------------- parsing
+def _no_constants(name):
+    raise ValueError(f"{name} is not allowed in a submission (numbers must be finite)")
+
+
+def _no_duplicates(pairs):
+    keys = [k for k, _ in pairs]
+    dup = sorted({k for k in keys if keys.count(k) > 1})
+    if dup:
+        raise ValueError(f"duplicate keys {dup}")
+    return dict(pairs)
+
+
+def parse_submission(data: bytes | str, source: str = "submission") -> dict:
+    """Parse JSON text as plain data (no NaN/Infinity, no duplicate keys, size-limited)."""
+    raw = data.encode() if isinstance(data, str) else data
+    if len(raw) > MAX_FILE_BYTES:
+        raise SubmissionError("<file>", f"{source} is {len(raw)} bytes; the limit is {MAX_FILE_BYTES}")
+    try:
+        obj = json.loads(raw.decode("utf-8"), parse_constant=_no_constants, object_pairs_hook=_no_duplicates)
+    except (UnicodeDecodeError, ValueError) as err:
+        raise SubmissionError("<file>", f"{source} is not valid JSON data: {err}") from err
+    if not isinstance(obj, dict):
+        raise SubmissionError("<file>", f"{source} must hold a JSON object, got {type(obj).__name__}")
+    return obj
+
+
+# ----------------------------------------------------------------------------- validation
+def _int(obj, field, lo, hi):
+    if isinstance(obj, bool) or not isinstance(obj, int):
+        raise SubmissionError(field, f"must be an integer, got {type(obj).__name__} {obj!r}")
+    if not lo <= obj <= hi:
+        raise SubmissionError(field, f"must be in [{lo}, {hi}], got {obj}")
+    return obj
+
+
+def _num(obj, field, lo=-math.inf, hi=math.inf):
+    if isinstance(obj, bool) or not isinstance(obj, (int, float)):
+        raise SubmissionError(field, f"must be a number, got {type(obj).__name__} {obj!r}")
+    if not math.isfinite(obj):
+        raise SubmissionError(field, f"must be finite, got {obj}")
+    if not lo <= obj <= hi:
+        raise SubmissionError(field, f"must be in [{lo}, {hi}], got {obj}")
+    return float(obj)
+
+
+def _str(obj, field, pattern, what):
+    if not isinstance(obj, str):
+        raise SubmissionError(field, f"must be a string ({what}), got {type(obj).__name__}")
+    if not pattern.fullmatch(obj):
+        raise SubmissionError(field, f"must be {what}, got {obj!r}")
+    return obj
+
+
+def _list(obj, field, length=None, lo=1, hi=MAX_EPISODES):
+    if not isinstance(obj, list):
+        raise SubmissionError(field, f"must be a list, got {type(obj).__name__}")
+    if length is not None and len(obj) != length:
+        raise SubmissionError(field, f"must have {length} entries, got {len(obj)}")
+    if not lo <= len(obj) <= hi:
+        raise SubmissionError(field, f"must have between {lo} and {hi} entries, got {len(obj)}")
+    return obj
+
+
+def _keys(obj, field, expected):
+    if not isinstance(obj, dict):
+        raise SubmissionError(field, f"must be an object, got {type(obj).__name__}")
+    unknown = sorted(set(obj) - set(expected))
+    if unknown:
+        raise SubmissionError(f"{field}.{unknown[0]}" if field else unknown[0], "unknown field")
+    for key in expected:
+        if key not in obj:
+            raise SubmissionError(f"{field}.{key}" if field else key, "missing")
+
+
+def return_bounds(env_id: str) -> tuple[float, float]:
+    """Range any episode return on `env_id` can take (grid world: rewards in (0, 1], H = 30 steps)."""
+    if env_id == GRIDWORLD_ENV_ID:
+        from ..gridworld.core import DEFAULT_PARAMS
+        return 0.0, float(DEFAULT_PARAMS.horizon)
+    return -1e6, 1e6
+
+
+def trusted_reference(env_id: str, dataset_id: str | None, strict: bool) -> tuple[float, float] | None:
+    """The reference scores a submission is checked against: the grid-world constants; else the dataset's
+    Minari metadata when it is on this machine, else the shipped per-task reference scores
+    (`eor_envs.data.reference`, which every build of that task's datasets stores). None if neither is
+    available and not `strict`."""
+    if env_id == GRIDWORLD_ENV_ID:
+        return reference_scores(env_id, None)
+    try:
+        return dataset_reference_scores(dataset_id)
+    except ValueError as err:
+        missing = err
+    try:
+        from ..data.reference import reference_scores as shipped_reference_scores
+        return shipped_reference_scores(dataset_id)
+    except (ImportError, OSError, ValueError, KeyError) as err:
+        if strict:
+            raise SubmissionError("reference_scores", f"cannot be checked on this machine: {missing}; "
+                                  f"no shipped reference scores either ({err})") from err
+        return None
+
+
+def validate_submission(obj: dict, strict_reference: bool = True, today: dt.date | None = None) -> dict:
+    """Check `obj` against the schema; return it unchanged or raise SubmissionError naming the field.
+
+    `strict_reference=False` accepts MuJoCo reference scores that cannot be checked here because the
+    dataset is not on this machine (the build); `eor submit` always checks them.
+    """
+    _keys(obj, "", TOP_FIELDS)
+    if _int(obj["schema_version"], "schema_version", 0, 10**6) != SCHEMA_VERSION:
+        raise SubmissionError("schema_version", f"must be {SCHEMA_VERSION}, got {obj['schema_version']}")
+    _str(obj["algorithm"], "algorithm", ALGORITHM, "1-64 letters, digits, spaces or ._+=,()[]-")
+    if "](" in obj["algorithm"]:  # a markdown link
+        raise SubmissionError("algorithm", f"must not contain '](', got {obj['algorithm']!r}")
+    _str(obj["code_version"], "code_version", TEXT, "1-200 characters of [A-Za-z0-9 .,:;_+=/()@#~-]")
+    _str(obj["hardware"], "hardware", TEXT, "1-200 characters of [A-Za-z0-9 .,:;_+=/()@#~-]")
+    _str(obj["eor_version"], "eor_version", VERSION, "a version like 0.1.0")
+    track = obj["track"]
+    if track not in TRACKS:
+        raise SubmissionError("track", f"must be one of {sorted(TRACKS)}, got {track!r}")
+    dataset = obj["dataset_id"]
+    if dataset is None:
+        if track != "gridworld":
+            raise SubmissionError("dataset_id", "may be null (rollouts from mu0) only on the gridworld track")
+    else:
+        _str(dataset, "dataset_id", DATASET_ID, "an eor dataset id like eor/hopper/medium-v0")
+    env_id = obj["eval_env_id"]
+    try:
+        expected_env = GRIDWORLD_ENV_ID if dataset is None else eval_env_for_dataset(dataset)
+    except ValueError as err:
+        raise SubmissionError("dataset_id", str(err)) from err
+    if env_id != expected_env:
+        raise SubmissionError("eval_env_id", f"must be {expected_env!r} for dataset {dataset!r}, got {env_id!r}")
+    if (track == "gridworld") != (env_id == GRIDWORLD_ENV_ID):
+        raise SubmissionError("track", f"track {track!r} does not hold results on {env_id!r}")
+    episodes = _int(obj["episodes"], "episodes", 1, MAX_EPISODES)
+    _int(obj["num_envs"], "num_envs", 1, episodes)
+    seeds = _list(obj["seeds"], "seeds", hi=MAX_SEEDS)
+    for i, s in enumerate(seeds):
+        _int(s, f"seeds[{i}]", 0, MAX_SEED)
+    if len(set(seeds)) != len(seeds):
+        raise SubmissionError("seeds", f"must be distinct, got {seeds}")
+    lo, hi = return_bounds(env_id)
+    returns = _list(obj["returns"], "returns", len(seeds))
+    for i, row in enumerate(returns):
+        for j, r in enumerate(_list(row, f"returns[{i}]", episodes)):
+            _num(r, f"returns[{i}][{j}]", lo, hi)
+    _keys(obj["reference_scores"], "reference_scores", ("min", "max"))
+    ref = (_num(obj["reference_scores"]["min"], "reference_scores.min"),
+           _num(obj["reference_scores"]["max"], "reference_scores.max"))
+    if not ref[1] > ref[0]:
+        raise SubmissionError("reference_scores", f"max must exceed min, got {ref}")
+    trusted = trusted_reference(env_id, dataset, strict_reference)
+    if trusted is not None and not np.allclose(ref, trusted, rtol=0, atol=SCORE_TOLERANCE):
+        raise SubmissionError("reference_scores", f"must be the reference scores of {dataset or env_id}, "
+                              f"{list(trusted)}, got {list(ref)}")
+    norm = _list(obj["normalized_scores"], "normalized_scores", len(seeds))
+    for i, row in enumerate(norm):
+        for j, x in enumerate(_list(row, f"normalized_scores[{i}]", episodes)):
+            _num(x, f"normalized_scores[{i}][{j}]")
+    recomputed = normalize(returns, ref)
+    bad = np.argwhere(~np.isclose(np.asarray(norm, dtype=float), recomputed, rtol=0, atol=SCORE_TOLERANCE))
+    if len(bad):
+        i, j = bad[0]
+        raise SubmissionError(f"normalized_scores[{i}][{j}]", f"is {norm[i][j]} but the return {returns[i][j]} "
+                              f"normalizes to {recomputed[i, j]}")
+    budget = obj["training_budget"]
+    _keys(budget, "training_budget", BUDGET_FIELDS)
+    _int(budget["gradient_steps"], "training_budget.gradient_steps", 0, 10**12)
+    rollouts = _int(budget["rollouts_collected"], "training_budget.rollouts_collected", 0, 10**15)
+    if budget["dynamics"] not in TRACKS[track][1]:
+        raise SubmissionError("training_budget.dynamics", f"must be one of {list(TRACKS[track][1])} on track "
+                              f"{track!r}, got {budget['dynamics']!r}")
+    if budget["dynamics"] == "none" and rollouts != 0:
+        raise SubmissionError("training_budget.rollouts_collected", f"must be 0 without dynamics, got {rollouts}")
+    date = obj["date"]
+    try:
+        day = dt.date.fromisoformat(date) if isinstance(date, str) and len(date) == 10 else None
+    except ValueError:
+        day = None
+    if day is None:
+        raise SubmissionError("date", f"must be a date YYYY-MM-DD, got {date!r}")
+    today = today or dt.datetime.now(dt.timezone.utc).date()
+    if not dt.date(2020, 1, 1) <= day <= today + dt.timedelta(days=1):
+        raise SubmissionError("date", f"must lie between 2020-01-01 and today, got {date}")
+    return obj
+
+
+def slug(text: str) -> str:
+    return re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-") or "x"
+
+
+def file_name(sub: dict) -> str:
+    """The one sanitized file name of a submission's cell: `<track>__<dataset>__<algorithm>.json`."""
+    dataset = "mu0" if sub["dataset_id"] is None else slug(sub["dataset_id"].removeprefix("eor/"))
+    return f"{sub['track']}__{dataset}__{slug(sub['algorithm'])}.json"
+
+
+def load_submissions(directory: str | os.PathLike, strict_reference: bool = False) -> list[dict]:
+    """Every submission in `directory`, validated, in file-name order (dot files and README.md skipped)."""
+    directory = Path(directory)
+    if not directory.is_dir():
+        raise ValueError(f"no submissions directory at {directory}")
+    subs = []
+    for name in sorted(os.listdir(directory)):
+        if name.startswith(".") or name == "README.md":
+            continue
+        path = directory / name
+        if path.is_symlink() or not path.is_file():
+            raise ValueError(f"{path}: submissions must be regular files (no links or folders)")
+        if not FILE_NAME.fullmatch(name):
+            raise ValueError(f"{path}: file name must match <track>__<dataset>__<algorithm>.json in [a-z0-9-]")
+        try:
+            sub = validate_submission(parse_submission(path.read_bytes(), str(path)), strict_reference)
+        except ValueError as err:
+            raise ValueError(f"{path}: {err}") from err
+        if file_name(sub) != name:
+            raise ValueError(f"{path}: its content names the file {file_name(sub)!r}; rename it")
+        subs.append(sub)
+    return subs

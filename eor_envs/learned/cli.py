@@ -1,0 +1,108 @@
+"""`eor model train|eval`: train a dynamics ensemble on a dataset; report its quality against the oracle.
+
+    eor model train --dataset eor/hopper/medium-v0            # -> eor_envs/learned/models/hopper/medium-v0.pt
+    eor model eval  --dataset eor/hopper/medium-v0 --starts 1000
+
+Training resumes from `<out>.ckpt` when a run was interrupted (same dataset and settings).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+
+
+def add_parser(subparsers, command: str) -> None:
+    p = subparsers.add_parser(command, help="learned dynamics models: train, eval",
+                              description="Train a dynamics ensemble on a dataset, or evaluate one against the oracle.")
+    sub = p.add_subparsers(dest="model_command", metavar="ACTION", required=True)
+
+    t = sub.add_parser("train", help="train an ensemble on a dataset (resumable)")
+    t.add_argument("--dataset", required=True, help="dataset id, e.g. eor/hopper/medium-v0")
+    t.add_argument("--out", help="model file (default: the shipped location of the dataset's model)")
+    t.add_argument("--max-epochs", type=int, default=None, help="cap on epochs (default: early stopping only)")
+    t.add_argument("--members", type=int, default=7)
+    t.add_argument("--elites", type=int, default=5)
+    t.add_argument("--hidden", type=int, nargs="+", default=[200, 200, 200, 200])
+    t.add_argument("--batch-size", type=int, default=256)
+    t.add_argument("--lr", type=float, default=1e-3)
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    t.add_argument("--half", action="store_true", help="store the weights as float16 (half the file size)")
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.set_defaults(func=_train)
+
+    e = sub.add_parser("eval", help="per-horizon error and per-step reward vs the oracle (table 3)")
+    e.add_argument("--dataset", help="dataset id (default: the one the model was trained on)")
+    e.add_argument("--model", help="model file (default: the dataset's shipped model)")
+    e.add_argument("--starts", type=int, default=1000, help="number of start states")
+    e.add_argument("--horizons", type=int, nargs="+", default=[1, 5, 10])
+    e.add_argument("--actions", choices=("dataset", "random"), default="dataset")
+    e.add_argument("--deterministic", action="store_true", help="use the elites' mean prediction")
+    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--json", help="also write the report as JSON to this file")
+    e.set_defaults(func=_eval)
+
+
+def _train(args: argparse.Namespace) -> int:
+    import torch
+
+    from .datasets import load_transitions, transitions_checksum
+    from .env import shipped_model_path
+    from .model_file import save_model
+    from .training import TrainConfig, train_ensemble
+
+    torch.set_num_threads(args.threads)
+    out = args.out or str(shipped_model_path(args.dataset))
+    config = TrainConfig(num_members=args.members, num_elites=args.elites, hidden=tuple(args.hidden),
+                         weight_decays=_weight_decays(len(args.hidden)), lr=args.lr, batch_size=args.batch_size,
+                         max_epochs=args.max_epochs, seed=args.seed)
+    transitions = load_transitions(args.dataset)
+    checksum = transitions_checksum(transitions)
+    ckpt = out + ".ckpt"
+    if os.path.exists(ckpt):
+        print(f"resuming from {ckpt}")
+    result = train_ensemble(transitions, config, checkpoint_path=ckpt, progress=not args.no_progress,
+                            identity={"dataset_id": args.dataset, "dataset_checksum": checksum})
+    info = {"epochs": len(result.history), "holdout_mse": result.holdout_mse.tolist(),
+            "holdout_nll": result.holdout_nll.tolist(), "initial_holdout_nll": result.initial_holdout_nll.tolist(),
+            "elites": result.model.elites.tolist(), "train_config": config.to_dict(),
+            "num_transitions": len(transitions["observations"]), "torch_version": str(torch.__version__)}
+    save_model(out, result.model, args.dataset, checksum, info,
+               weight_dtype=torch.float16 if args.half else torch.float32)
+    print(f"saved {out} ({os.path.getsize(out) / 1e6:.2f} MB): {info['epochs']} epochs, "
+          f"elites {info['elites']}, held-out MSE {[round(x, 5) for x in info['holdout_mse']]}, "
+          f"{result.samples_per_s:.0f} samples/s")
+    return 0
+
+
+def _weight_decays(num_hidden: int) -> tuple[float, ...]:
+    """The MBPO decays (2.5e-5, 5e-5, 7.5e-5, 7.5e-5, 1e-4) for 4 hidden layers; otherwise the
+    same range spread over the layers (the output layer always gets 1e-4)."""
+    standard = (2.5e-5, 5e-5, 7.5e-5, 7.5e-5, 1e-4)
+    if num_hidden == 4:
+        return standard
+    hidden = [2.5e-5 + (7.5e-5 - 2.5e-5) * i / max(num_hidden - 1, 1) for i in range(num_hidden)]
+    return (*hidden, 1e-4)
+
+
+def _eval(args: argparse.Namespace) -> int:
+    import torch
+
+    from .quality import evaluate_model
+
+    torch.set_num_threads(1)
+    if args.model is None and args.dataset is None:
+        raise SystemExit("eor model eval: give --dataset (uses its shipped model) or --model")
+    report = evaluate_model(args.model, dataset_id=args.dataset, num_starts=args.starts,
+                            horizons=tuple(args.horizons), actions=args.actions, seed=args.seed,
+                            deterministic=args.deterministic)
+    print(report.format())
+    if args.json:
+        from dataclasses import asdict
+        tmp = args.json + ".tmp"
+        with open(tmp, "w") as f:
+            json.dump(asdict(report), f, indent=2)
+        os.replace(tmp, args.json)
+    return 0

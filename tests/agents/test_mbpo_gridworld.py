@@ -1,0 +1,114 @@
+"""agents.mbpo / oracle_patch / gridworld: the loop, the buffer it fills, the exact oracle patch,
+reproducibility, and save-stop-resume equality."""
+
+from __future__ import annotations
+
+import csv
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import eor_envs  # noqa: F401
+from agents.gridworld import GridRunSpec, run_gridworld
+from agents.mbpo import MBPO, MBPOConfig
+from agents.oracle_patch import OraclePatch
+from agents.sac import SAC, SACConfig
+from eor_envs.gridworld.core import DEFAULT_PARAMS, edge_of_reach
+from eor_envs.gridworld.values import policy_value
+
+TINY = {"hidden": 16, "layers": 2, "num_rollouts": 64, "updates_per_epoch": 10, "diag_every": 1,
+        "checkpoint_every": 1}
+
+
+def _trainer(k=5, n=64, updates=5, hook=None, seed=0, epochs=2):
+    env = gym.make_vec("eor/GridWorldRolloutK5-v0" if k == 5 else "eor/GridWorldRollout-v0", num_envs=n,
+                       vectorization_mode="vector_entry_point")
+    agent = SAC(SACConfig(obs_dim=2, act_dim=2, hidden=16, layers=2, batch_size=32), seed=seed)
+    cfg = MBPOConfig(epochs=epochs, num_rollouts=n, updates_per_epoch=updates, buffer_retain_epochs=2)
+    return MBPO(agent, env, cfg, seed=seed, patch_hook=hook, batch_size=32)
+
+
+def test_collect_fills_k_steps_per_rollout_with_exact_edge_flags():
+    tr = _trainer(k=5)
+    stats = tr.collect()
+    arr = tr.buffer.arrays()
+    assert stats["rollout_transitions"] == 64 * 5 == len(arr["obs"])
+    np.testing.assert_array_equal(arr["edge"], edge_of_reach(arr["next_obs"].astype(np.float64), 5))
+    np.testing.assert_allclose(arr["next_obs"], arr["obs"] + np.clip(arr["act"], -1, 1), atol=1e-5)
+    assert tr.last_trajectories.shape == (32, 6, 2)
+
+
+def test_buffer_retains_configured_epochs():
+    tr = _trainer(k=5, updates=1, epochs=3)
+    for _ in range(3):
+        tr.train_epoch()
+    assert len(tr.buffer) == 2 * 64 * 5
+
+
+def test_mbpo_rejects_mismatched_env():
+    env = gym.make_vec("eor/GridWorldRolloutK5-v0", num_envs=8, vectorization_mode="vector_entry_point")
+    agent = SAC(SACConfig(obs_dim=2, act_dim=2, hidden=8, layers=1), seed=0)
+    with pytest.raises(ValueError, match="num_envs"):
+        MBPO(agent, env, MBPOConfig(num_rollouts=16))
+    with pytest.raises(ValueError, match="real_ratio"):
+        MBPOConfig(real_ratio=1.5)
+
+
+class _ZeroPolicyAgent:
+    """Stands still: V^pi(s) = sum_t gamma^t R(s), known without any learning."""
+
+    def act(self, obs, deterministic=True):
+        return np.zeros((len(obs), 2), dtype=np.float32)
+
+
+def test_oracle_patch_patches_exactly_edge_of_reach_next_states():
+    rng = np.random.default_rng(0)
+    # Next states spread over and beyond the k=5 reach box, many in the edge band 6 < |s|_inf <= 7.
+    nxt = rng.uniform(-8, 8, size=(2000, 2)).astype(np.float32)
+    arrays = {"next_obs": nxt, "done": np.zeros(2000, np.float32), "patch_mask": np.zeros(2000, bool),
+              "patch_value": np.full(2000, -1.0, np.float32)}
+    arrays["done"][:10] = 1.0  # terminal transitions are never patched
+    hook = OraclePatch(DEFAULT_PARAMS, rollout_length=5, tail_tol=0.01)
+    stats = hook.refresh(arrays, _ZeroPolicyAgent())
+    expected = edge_of_reach(nxt.astype(np.float64), 5) & (arrays["done"] == 0)
+    assert 100 < expected.sum() < 2000
+    np.testing.assert_array_equal(arrays["patch_mask"], expected)
+    true = policy_value(_ZeroPolicyAgent().act, nxt[expected].astype(np.float64), tail_tol=0.01)
+    np.testing.assert_allclose(arrays["patch_value"][expected], true, rtol=1e-5, atol=1e-5)
+    assert np.all(arrays["patch_value"][~expected] == 0.0)
+    assert stats["patched_states"] == expected.sum()
+
+
+def test_oracle_patch_in_the_loop_marks_buffer_edge_transitions():
+    hook = OraclePatch(DEFAULT_PARAMS, rollout_length=5, tail_tol=1.0)
+    tr = _trainer(k=5, n=256, updates=2, hook=hook)
+    # Push the policy to the edge: a policy that always moves (+1, +1) ends every rollout at the edge.
+    tr.agent.act = lambda obs, deterministic=True: np.ones((len(obs), 2), dtype=np.float32)
+    tr.train_epoch()
+    arr = tr.buffer.arrays()
+    np.testing.assert_array_equal(arr["patch_mask"], arr["edge"])
+    assert arr["patch_mask"].sum() > 0
+    batch = tr.sample_batch()
+    assert batch["patch_mask"].dtype.is_floating_point is False
+
+
+def _rows(path):
+    with open(path, newline="") as f:
+        return [{k: v for k, v in r.items() if k not in ("wall_s", "cpu_s")} for r in csv.DictReader(f)]
+
+
+def test_same_seed_gives_identical_metrics(tmp_path):
+    spec = GridRunSpec(agent="oracle", epochs=2, **TINY)
+    a = run_gridworld(spec, tmp_path / "a", resume=False)
+    b = run_gridworld(spec, tmp_path / "b", resume=False)
+    assert _rows(a / "metrics.csv") == _rows(b / "metrics.csv")
+
+
+def test_save_stop_resume_equals_uninterrupted(tmp_path):
+    spec = GridRunSpec(agent="ravl", num_critics=3, eta=1.0, epochs=3, **TINY)
+    full = run_gridworld(spec, tmp_path / "full", resume=False)
+    from dataclasses import replace
+    run_gridworld(replace(spec, epochs=2), tmp_path / "cut", resume=False)  # "stopped" after epoch 2
+    resumed = run_gridworld(spec, tmp_path / "cut", resume=True)
+    assert _rows(resumed / "metrics.csv") == _rows(full / "metrics.csv")

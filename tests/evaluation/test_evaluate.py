@@ -1,0 +1,172 @@
+"""evaluate() on the grid world: reference policies score 100 / ~0, seeding is deterministic, every
+policy form works, and bad input is refused with a clear ValueError."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from eor_envs.evaluation import EPISODE_SEED_STRIDE, as_policy, evaluate, normalize, reference_scores
+from eor_envs.gridworld import normalized_score, optimal_policy
+
+GRID = "eor/GridWorld-v0"
+
+
+def _mean_and_se(result):
+    x = result.normalized_scores.ravel()
+    return x.mean(), x.std(ddof=1) / np.sqrt(x.size)
+
+
+def test_optimal_policy_scores_100():
+    r = evaluate(optimal_policy, GRID, episodes=2000, seeds=[0, 1])
+    mean, se = _mean_and_se(r)
+    assert abs(mean - 100.0) < 4 * se + 1e-9, (mean, se)
+    assert se < 0.5  # the test has power: a policy 2 points off would fail
+
+
+def test_uniform_random_policy_scores_about_0():
+    rng = np.random.default_rng(123)
+    r = evaluate(lambda obs: rng.uniform(-1, 1, size=obs.shape), GRID, episodes=2000, seeds=[0, 1])
+    mean, se = _mean_and_se(r)
+    assert abs(mean) < 4 * se + 0.05, (mean, se)
+
+
+def test_scores_use_the_grid_world_normalization():
+    r = evaluate(optimal_policy, GRID, episodes=8, seeds=[3])
+    np.testing.assert_allclose(r.normalized_scores, normalized_score(r.returns), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(r.normalized_scores, normalize(r.returns, reference_scores(GRID, None)))
+    assert r.returns.shape == (1, 8) and np.all((r.returns > 0) & (r.returns <= 30))
+
+
+def test_seeded_runs_are_reproducible_and_seeds_differ():
+    a = evaluate(optimal_policy, GRID, episodes=16, seeds=[0, 7])
+    b = evaluate(optimal_policy, GRID, episodes=16, seeds=[0, 7])
+    np.testing.assert_array_equal(a.returns, b.returns)
+    assert not np.allclose(a.returns[0], a.returns[1])
+    c = evaluate(optimal_policy, GRID, episodes=16, seeds=[7])
+    np.testing.assert_array_equal(c.returns[0], a.returns[1])  # a seed's episodes do not depend on the others
+
+
+def test_waves_cover_every_episode_once():
+    """num_envs below episodes runs waves (the last one partial); each wave is seeded with its first
+    episode's seed, so a wave of 3 starting at episode 3 equals a fresh run seeded there."""
+    r = evaluate(optimal_policy, GRID, episodes=7, seeds=[2], num_envs=3)
+    assert r.returns.shape == (1, 7) and r.num_envs == 3 and np.isfinite(r.returns).all()
+    from eor_envs.evaluation import make_vector_env, run_episodes
+    env = make_vector_env(GRID, 3)
+    again = run_episodes(as_policy(optimal_policy), env, 2 * EPISODE_SEED_STRIDE + 3, 3)
+    np.testing.assert_array_equal(again, r.returns[0, 3:6])
+
+
+class _Actor:
+    def act(self, obs):
+        return optimal_policy(obs)
+
+
+class _SB3Like:
+    def predict(self, obs, deterministic=False):
+        assert deterministic is True
+        return optimal_policy(obs), None
+
+
+class _TorchReturning:
+    def __call__(self, obs):
+        torch = pytest.importorskip("torch")
+        return torch.as_tensor(optimal_policy(obs))
+
+
+ACTOR = _Actor()  # a module attribute for the "module:attr" form
+
+
+@pytest.mark.parametrize("policy", [optimal_policy, _Actor(), _SB3Like(), _TorchReturning(),
+                                    "eor_envs.gridworld.values:optimal_policy",
+                                    "tests.evaluation.test_evaluate:ACTOR"], ids=lambda p: type(p).__name__)
+def test_every_policy_form_scores_like_the_callable(policy):
+    if isinstance(policy, str) and policy.startswith("tests."):
+        pytest.importorskip("tests.evaluation.test_evaluate")
+    expected = evaluate(optimal_policy, GRID, episodes=5, seeds=[0, 1]).returns
+    np.testing.assert_allclose(evaluate(policy, GRID, episodes=5, seeds=[0, 1]).returns, expected)
+
+
+def test_one_policy_per_seed():
+    rng = np.random.default_rng(0)
+    rand = lambda obs: rng.uniform(-1, 1, size=obs.shape)  # noqa: E731
+    r = evaluate([optimal_policy, rand], GRID, episodes=50, seeds=[0, 1])
+    assert r.seed_means[0] > 90 and r.seed_means[1] < 10
+    with pytest.raises(ValueError, match="2 policies for 3 seeds"):
+        evaluate([optimal_policy, rand], GRID, episodes=5, seeds=[0, 1, 2])
+
+
+def test_eor_agent_checkpoint(tmp_path):
+    torch = pytest.importorskip("torch")
+    sac_mod = pytest.importorskip("agents.sac")
+    from agents.common.checkpoint import save_checkpoint
+    torch.set_num_threads(1)
+    sac = sac_mod.SAC(sac_mod.SACConfig(obs_dim=2, act_dim=2, hidden=16, layers=2), seed=3)
+    path = save_checkpoint(tmp_path / "agent.pt", sac.state_dict())
+    from_file = evaluate(str(path), GRID, episodes=4, seeds=[0])
+    direct = evaluate(sac, GRID, episodes=4, seeds=[0])
+    np.testing.assert_allclose(from_file.returns, direct.returns)
+    wrapped = save_checkpoint(tmp_path / "mbpo.pt", {"mbpo": {"agent": sac.state_dict()}, "extra": {}})
+    np.testing.assert_allclose(evaluate(wrapped, GRID, episodes=4, seeds=[0]).returns, direct.returns)
+    actor_file = save_checkpoint(tmp_path / "actor.pt", {  # the shipped behaviour-policy format
+        "format": "eor-actor-v1", "obs_dim": 2, "act_dim": 2, "hidden": 16, "layers": 2, "max_action": 1.0,
+        "actor": sac.actor.state_dict()})
+    np.testing.assert_allclose(evaluate(actor_file, GRID, episodes=4, seeds=[0]).returns, direct.returns)
+    junk = save_checkpoint(tmp_path / "junk.pt", {"weights": 1})
+    with pytest.raises(ValueError, match="holds no eor SAC agent"):
+        evaluate(junk, GRID, episodes=2)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"env_id": "eor/GridWorldRollout-v0"}, "training env"),
+    ({"env_id": "eor/HopperOracle-v0"}, "training env"),
+    ({"env_id": None}, "give env_id, dataset_id or both"),
+    ({"dataset_id": "eor/hopper/medium-v0"}, "evaluated on 'Hopper-v5'"),
+    ({"dataset_id": "hopper-medium"}, "dataset_id must look like"),
+    ({"episodes": 0}, "episodes must be"),
+    ({"episodes": 2.5}, "episodes must be"),
+    ({"seeds": []}, "seeds must not be empty"),
+    ({"seeds": [1, 1]}, "distinct"),
+    ({"seeds": [-1]}, "seeds must be integers"),
+    ({"seeds": [True]}, "seeds must be integers"),
+    ({"num_envs": 11}, "num_envs must be"),
+    ({"env_id": "NoSuchEnv-v9"}, "unknown env id"),
+    ({"env_id": "CartPole-v1"}, "continuous"),
+])
+def test_bad_arguments_are_refused(kwargs, message):
+    args = {"env_id": GRID, "episodes": 10, "seeds": [0], **kwargs}
+    with pytest.raises(ValueError, match=message):
+        evaluate(optimal_policy, **args)
+
+
+@pytest.mark.parametrize("policy, message", [
+    (lambda obs: np.zeros((len(obs), 3)), "shape"),
+    (lambda obs: np.zeros(2), "shape"),
+    (lambda obs: np.full(obs.shape, np.nan), "non-finite"),
+    (42, "not a policy"),
+    ("no_such_module_xyz:f", "cannot import"),
+    ("eor_envs.gridworld.values:nothing_here", "has no attribute"),
+    ("not-a-spec", "module:attr"),
+])
+def test_bad_policies_are_refused(policy, message):
+    with pytest.raises(ValueError, match=message):
+        evaluate(policy, GRID, episodes=2)
+
+
+def test_result_json_round_trip():
+    r = evaluate(optimal_policy, GRID, "eor/gridworld/random-v0", episodes=3, seeds=[0, 1])
+    d = json.loads(json.dumps(r.to_dict(), allow_nan=False))
+    assert d["seeds"] == [0, 1] and d["dataset_id"] == "eor/gridworld/random-v0" and d["num_envs"] == 3
+    np.testing.assert_array_equal(np.array(d["returns"]), r.returns)
+    assert "normalized score" in r.summary()
+
+
+def test_modules_import_no_torch():
+    code = ("import sys, eor_envs.evaluation, eor_envs.leaderboard; "
+            "assert 'torch' not in sys.modules, 'torch imported'")
+    subprocess.run([sys.executable, "-c", code], check=True)

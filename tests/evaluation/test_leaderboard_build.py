@@ -1,0 +1,127 @@
+"""leaderboard.md: deterministic, renders with zero submissions, is never stale, and the CLI round trip
+evaluate -> submit -> build works as a third party would run it."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from eor_envs.cli import main
+from eor_envs.leaderboard import build, build_markdown, file_name, load_paper_reference, seed_scores
+
+ROOT = Path(__file__).resolve().parents[2]
+PAPER = ROOT / "leaderboard" / "paper_reference.json"
+
+
+def test_leaderboard_md_is_up_to_date():
+    """Fails when leaderboard.md was not regenerated after a change to the submissions."""
+    expected = build(ROOT / "leaderboard" / "submissions", PAPER)
+    current = (ROOT / "leaderboard.md").read_text(encoding="utf-8")
+    assert current == expected, "leaderboard.md is stale: run `eor leaderboard build` at the project root"
+
+
+def test_zero_submissions_render_every_track_and_the_paper_reference():
+    text = build_markdown([], load_paper_reference(PAPER))
+    for title in ("## Grid world", "## MuJoCo, oracle", "## MuJoCo, learned", "## MuJoCo, model-free"):
+        assert title in text
+    assert text.count("_No submissions yet._") == 4
+    assert "not directly comparable" in text and "| hopper-medium | 54.1 |" in text
+    assert "78.7 ± 2.0" in text and "9.5 ± 1.1" in text  # RAVL (table 2) and Oracle (table 1)
+
+
+def test_build_is_deterministic_and_order_independent(make_submission_dict):
+    subs = [make_submission_dict(algorithm=a) for a in ("RAVL", "SAC", "MBPO")]
+    subs.append(make_submission_dict(algorithm="RAVL", dataset_id="eor/gridworld/noisy-optimal-v0"))
+    ref = load_paper_reference(PAPER)
+    one = build_markdown(subs, ref)
+    assert one == build_markdown(list(reversed(subs)), ref) == build_markdown(subs, ref)
+    assert "SAC" in one and "eor/gridworld/noisy-optimal-v0" in one and "1/2 datasets" in one
+
+
+def test_cells_are_mean_and_std_over_seeds(make_submission_dict):
+    sub = make_submission_dict()
+    x = seed_scores(sub)
+    text = build_markdown([sub], load_paper_reference(PAPER))
+    assert f"| eor/gridworld/random-v0 | {x.mean():.1f} ± {x.std():.1f} (n=3) |" in text
+    assert "1k steps, 50 rollouts, dynamics: true" in text
+
+
+def _run(*argv):
+    return main([str(a) for a in argv])
+
+
+def test_cli_round_trip(tmp_path, monkeypatch, capsys):
+    """evaluate -> submit -> build -> check, in a fresh project folder, with a user's own policy module."""
+    (tmp_path / "leaderboard" / "submissions").mkdir(parents=True)
+    shutil.copy(PAPER, tmp_path / "leaderboard" / "paper_reference.json")
+    (tmp_path / "my_agent_mod.py").write_text(
+        "from eor_envs.gridworld import optimal_policy\n"
+        "class Agent:\n    def act(self, obs):\n        return optimal_policy(obs)\nagent = Agent()\n")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    for seed in (0, 1):
+        assert _run("evaluate", "--policy", "my_agent_mod:agent", "--env", "eor/GridWorld-v0",
+                    "--dataset", "eor/gridworld/random-v0", "--episodes", 6, "--seeds", seed,
+                    "--json", f"seed{seed}.json", "--no-progress") == 0
+    out = capsys.readouterr().out
+    assert "normalized score" in out and "wrote seed1.json" in out
+    submit = ["submit", "--results", "seed0.json", "seed1.json", "--algorithm", "My Agent", "--track",
+              "gridworld", "--code-version", "git:0123abc", "--gradient-steps", 5000, "--rollouts-collected",
+              200, "--dynamics", "true", "--hardware", "CPU 1 core", "--date", "2026-02-03"]
+    assert _run(*submit) == 0
+    path = tmp_path / "leaderboard" / "submissions" / "gridworld__gridworld-random-v0__my-agent.json"
+    sub = json.loads(path.read_text())
+    assert sub["seeds"] == [0, 1] and file_name(sub) == path.name
+    assert _run(*submit) == 2  # the cell exists: refused without --replace
+    assert "pass --replace" in capsys.readouterr().err
+    assert _run(*submit, "--replace") == 0
+    assert _run("leaderboard", "build", "--check") == 1  # no leaderboard.md yet: stale
+    assert _run("leaderboard", "build") == 0
+    assert _run("leaderboard", "build", "--check") == 0
+    text = (tmp_path / "leaderboard.md").read_text()
+    assert "| Dataset | My Agent |" in text and "(n=2)" in text and "git:0123abc" in text
+    assert _run("leaderboard", "validate") == 0
+    # A hand-edited score is caught by validate and by build.
+    sub["normalized_scores"][0][0] += 1.0
+    path.write_text(json.dumps(sub))
+    assert _run("leaderboard", "validate") == 1
+    assert _run("leaderboard", "build") == 2
+    assert "normalized_scores[0][0]" in capsys.readouterr().err
+
+
+def test_cli_evaluate_json_to_stdout(capsys):
+    assert _run("evaluate", "--policy", "eor_envs.gridworld.values:optimal_policy", "--env",
+                "eor/GridWorld-v0", "--episodes", 3, "--json", "-", "--no-progress") == 0
+    d = json.loads(capsys.readouterr().out)
+    assert np.array(d["normalized_scores"]).shape == (1, 3)
+
+
+def test_cli_errors_are_exit_code_2(capsys):
+    assert _run("evaluate", "--policy", "nope_mod:x", "--env", "eor/GridWorld-v0", "--no-progress") == 2
+    assert "cannot import module" in capsys.readouterr().err
+    assert _run("evaluate", "--policy", "eor_envs.gridworld.values:optimal_policy",
+                "--env", "eor/GridWorldRollout-v0", "--no-progress") == 2
+
+
+@pytest.mark.parametrize("command", ["submit", "leaderboard"])
+def test_help(command, capsys):
+    with pytest.raises(SystemExit) as info:
+        main([command, "--help"])
+    assert info.value.code == 0 and command in capsys.readouterr().out
+
+
+def test_mujoco_submission_lands_in_its_track(hopper_dataset, make_submission_dict):
+    from eor_envs.evaluation import evaluate
+    from eor_envs.leaderboard import make_submission
+    r = evaluate(lambda o: np.zeros((len(o), 3)), dataset_id=hopper_dataset, episodes=2, seeds=[0, 1])
+    sub = make_submission([r.to_dict()], "MOPO", "mujoco-learned", "v1", 1000, 5000, "learned", "CPU",
+                          date="2026-01-01")
+    text = build_markdown([sub, make_submission_dict()], load_paper_reference(PAPER))
+    learned = text.split("## MuJoCo, learned dynamics")[1].split("## MuJoCo, model-free")[0]
+    x = seed_scores(sub)
+    assert f"| eor/hopper/medium-v0 | {x.mean():.1f} ± {x.std():.1f} (n=2) |" in learned
+    assert text.count("_No submissions yet._") == 2  # oracle and model-free

@@ -1,0 +1,63 @@
+"""`eor model train|eval` and the model-quality report against the oracle."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from conftest import DATASET_ID
+
+from eor_envs.cli import main
+from eor_envs.learned.datasets import load_transitions, transitions_checksum
+from eor_envs.learned.env import make_model_vector_env
+from eor_envs.learned.model_file import load_model
+from eor_envs.learned.quality import _dataset_action_starts, evaluate_model
+
+
+def test_train_command_saves_a_model_recording_its_dataset(dataset, tmp_path, capsys):
+    out = tmp_path / "m.pt"
+    rc = main(["model", "train", "--dataset", dataset, "--out", str(out), "--max-epochs", "2",
+               "--hidden", "16", "16", "--batch-size", "128", "--no-progress", "--half"])
+    assert rc == 0 and out.exists() and not (tmp_path / "m.pt.ckpt").exists()
+    saved = load_model(out)
+    assert saved.dataset_id == DATASET_ID
+    assert saved.dataset_checksum == transitions_checksum(load_transitions(dataset))
+    assert saved.info["epochs"] == 2 and len(saved.info["elites"]) == 5
+    assert saved.model.config.hidden == (16, 16)
+    assert "saved" in capsys.readouterr().out
+
+
+def test_eval_command_prints_the_report(dataset, tiny_model, tmp_path, capsys):
+    js = tmp_path / "r.json"
+    rc = main(["model", "eval", "--model", str(tiny_model), "--starts", "20", "--horizons", "1", "3",
+               "--json", str(js)])
+    out = capsys.readouterr().out
+    assert rc == 0 and "per-step reward: model" in out and "horizon" in out
+    report = json.loads(js.read_text())
+    assert set(report["horizon_error"]) == {"1", "3"}
+
+
+def test_one_step_error_is_the_distance_to_the_dataset_next_state(dataset, tiny_model):
+    # With the dataset's own actions the oracle reproduces the dataset's next states (to ~1e-12), so
+    # the horizon-1 error of the deterministic model is |mean prediction - next_obs| directly.
+    report = evaluate_model(tiny_model, num_starts=40, horizons=(1,), deterministic=True, seed=2)
+    tr = load_transitions(dataset)
+    idx = np.asarray(report.start_indices)
+    env = make_model_vector_env(40, model_path=tiny_model)
+    means, _ = env.dynamics.predict(tr["observations"][idx], tr["actions"][idx])
+    pred = means[env.dynamics.elites].mean(dim=0).numpy()[:, :-1]
+    err = np.linalg.norm(pred - tr["next_observations"][idx], axis=1)
+    assert report.horizon_error[1]["mean"] == pytest.approx(err.mean(), rel=1e-5)
+    assert report.reward_true[0] == pytest.approx(tr["rewards"][idx].mean(), rel=1e-9)
+
+
+def test_dataset_action_starts_stay_inside_episodes():
+    obs = np.arange(10, dtype=float)[:, None]
+    nxt = obs + 1
+    nxt[4] = 99  # an episode boundary after transition 4
+    ends = np.zeros(10, dtype=bool)
+    tr = {"observations": obs, "next_observations": nxt, "terminals": ends, "timeouts": ends}
+    assert _dataset_action_starts(tr, 3).tolist() == [0, 1, 2, 5, 6, 7]
+    with pytest.raises(ValueError, match="actions must be"):
+        evaluate_model("unused.pt", actions="policy")

@@ -1,0 +1,187 @@
+"""The learned-model envs: one step by hand from the saved weights, penalties, termination,
+dataset refusal, check_env, seeding, and the registered ids."""
+
+from __future__ import annotations
+
+import copy
+import subprocess
+import sys
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from conftest import DATASET_ID, OTHER_DATASET_ID, write_minari_dataset
+from gymnasium.utils.env_checker import check_env
+
+import eor_envs  # noqa: F401  (registers the ids)
+from eor_envs.learned.datasets import load_transitions, transitions_checksum
+from eor_envs.learned.ensemble import EnsembleConfig, GaussianEnsemble
+from eor_envs.learned.env import make_model_env, make_model_vector_env
+from eor_envs.learned.model_file import save_model
+from eor_envs.learned.penalties import mopo_penalty
+
+
+def _softplus(x):
+    return np.logaddexp(0.0, x)
+
+
+def _hand_forward(path, obs, act):
+    """Members' mean and std of (s', r) computed in float64 NumPy from the saved file alone."""
+    blob = torch.load(path, weights_only=True)
+    sd = {k: v.double().numpy() for k, v in blob["state_dict"].items() if v.is_floating_point()}
+    x = (np.concatenate([obs, act], axis=1) - sd["input_mean"]) / sd["input_std"]
+    n_layers = len(blob["config"]["hidden"]) + 1
+    h = np.broadcast_to(x, (blob["config"]["num_members"], *x.shape))
+    for i in range(n_layers):
+        h = h @ sd[f"layers.{i}.weight"] + sd[f"layers.{i}.bias"]
+        if i < n_layers - 1:
+            h = h / (1.0 + np.exp(-h))  # SiLU
+    d = obs.shape[1] + 1
+    mean, logvar = h[..., :d].copy(), h[..., d:]
+    logvar = sd["max_logvar"] - _softplus(sd["max_logvar"] - logvar)
+    logvar = sd["min_logvar"] + _softplus(logvar - sd["min_logvar"])
+    mean[..., :-1] += obs
+    return mean, np.exp(0.5 * logvar), blob["state_dict"]["elites"].numpy()
+
+
+def test_step_matches_a_hand_computation_from_the_saved_weights(dataset, tiny_model):
+    env = make_model_vector_env(6, dataset_id=dataset, model_path=tiny_model, penalty="mopo", penalty_coef=0.7)
+    obs0 = load_transitions(dataset)["observations"][:6]
+    obs, _ = env.reset(seed=5, options={"observations": obs0})
+    np.testing.assert_array_equal(obs, obs0)
+    rng = copy.deepcopy(env.np_random)  # the env's seeded generator, as step will consume it
+    act = np.random.default_rng(1).uniform(-1, 1, size=(6, 3)).astype(np.float32)
+    nxt, rew, term, trunc, info = env.step(act)
+
+    mean, std, elites = _hand_forward(tiny_model, obs0, act.astype(np.float64))
+    pick = elites[rng.integers(0, len(elites), size=6)]  # documented order: elite, then noise
+    noise = rng.standard_normal((6, 12), dtype=np.float32).astype(np.float64)
+    sample = mean[pick, np.arange(6)] + std[pick, np.arange(6)] * noise
+    penalty = np.linalg.norm(std, axis=-1).max(axis=0)
+    np.testing.assert_array_equal(info["elite"], pick)
+    np.testing.assert_allclose(nxt, sample[:, :-1], rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(info["unpenalized_reward"], sample[:, -1], rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(info["penalty"], penalty, rtol=1e-4)
+    np.testing.assert_allclose(rew, sample[:, -1] - 0.7 * penalty, rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(info["member_means"], mean.transpose(1, 0, 2), rtol=1e-4, atol=1e-4)
+    task = env.task
+    np.testing.assert_array_equal(term, task.termination_from_obs(nxt))
+    assert not trunc.any() and np.all(info["rollout_step"] == 1)
+
+
+def test_env_penalty_is_the_mopo_function_of_the_predictions(dataset, tiny_model):
+    env = make_model_vector_env(32, dataset_id=dataset, model_path=tiny_model, penalty="mopo")
+    obs, _ = env.reset(seed=0)
+    act = np.zeros((32, 3), dtype=np.float32)
+    means, stds = env.dynamics.predict(obs, act)
+    _, rew, _, _, info = env.step(act)
+    np.testing.assert_allclose(info["penalty"], mopo_penalty(means, stds).numpy(), rtol=1e-6)
+    np.testing.assert_allclose(rew, info["unpenalized_reward"] - info["penalty"], rtol=1e-6)
+
+
+def _falling_model(dataset_id, path):
+    """A hand-set 1-hidden-layer model whose mean drops the torso height z by 0.12 per step (std ~7e-3)."""
+    cfg = EnsembleConfig(obs_dim=11, act_dim=3, num_members=3, num_elites=2, hidden=(4,), weight_decays=(0, 0))
+    model = GaussianEnsemble(cfg)
+    with torch.no_grad():
+        model.layers[1].weight.zero_()
+        model.layers[1].bias.zero_()
+        model.layers[1].bias[:, 0, 0] = -0.12  # delta z
+        model.layers[1].bias[:, 0, 11] = 1.0  # reward
+        model.layers[1].bias[:, 0, 12:] = -50.0  # logvar -> the soft minimum, about -10
+    save_model(path, model, dataset_id, transitions_checksum(load_transitions(dataset_id)))
+
+
+def test_rollouts_stop_at_termination(dataset, tmp_path):
+    _falling_model(dataset, tmp_path / "falling.pt")
+    env = make_model_vector_env(2, dataset_id=dataset, model_path=tmp_path / "falling.pt", rollout_length=5)
+    start = np.zeros((2, 11))
+    start[:, 0] = [1.0, 5.0]  # z: 1.0 falls below 0.7 at step 3 (0.88, 0.76, 0.64); 5.0 never does
+    env.reset(seed=0, options={"observations": start})
+    steps = [env.step(np.zeros((2, 3))) for _ in range(5)]
+    terms = np.array([s[2] for s in steps])
+    truncs = np.array([s[3] for s in steps])
+    assert terms[:, 0].tolist() == [False, False, True, True, True]  # stays done
+    assert not terms[:, 1].any() and truncs[:, 1].tolist() == [False] * 4 + [True]
+    assert not truncs[:, 0].any()
+    frozen = [s[0][0] for s in steps[2:]]
+    assert all(np.array_equal(frozen[0], o) for o in frozen)  # no movement once terminated
+    assert [float(s[1][0]) for s in steps[3:]] == [0.0, 0.0]
+    np.testing.assert_allclose([s[1][0] for s in steps[:3]], 1.0, atol=0.05)
+
+
+def test_model_is_refused_with_another_dataset(dataset, tiny_model, other_episodes):
+    write_minari_dataset(OTHER_DATASET_ID, other_episodes)
+    with pytest.raises(ValueError, match="trained on dataset 'eor/hopper/random-v0', not 'eor/hopper/medium-v0'"):
+        make_model_vector_env(2, dataset_id=OTHER_DATASET_ID, model_path=tiny_model)
+    with pytest.raises(ValueError, match="halfcheetah dataset, not hopper"):
+        make_model_vector_env(2, task="hopper", dataset_id="eor/halfcheetah/medium-v0", model_path=tiny_model)
+
+
+def test_model_is_refused_with_a_changed_dataset(tiny_model, other_episodes):
+    write_minari_dataset(DATASET_ID, other_episodes)  # same id, other content
+    with pytest.raises(ValueError, match="different version"):
+        make_model_vector_env(2, dataset_id=DATASET_ID, model_path=tiny_model)
+
+
+def test_missing_model_and_missing_arguments_are_clear_errors(dataset, tmp_path):
+    with pytest.raises(ValueError, match="needs dataset_id"):
+        make_model_vector_env(2)
+    with pytest.raises(FileNotFoundError, match="eor model train"):
+        make_model_vector_env(2, dataset_id=dataset, model_path=tmp_path / "none.pt")
+
+
+def test_check_env_on_the_single_env_form(dataset, tiny_model):
+    env = gym.make("eor/HopperModel-v0", model_path=tiny_model, penalty="mopo")
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*Box observation space (minimum|maximum) value is.*infinity")
+        check_env(env.unwrapped)
+    assert env.unwrapped.vector_env.dataset_id == DATASET_ID  # taken from the model file
+
+
+def test_same_seed_same_rollout_and_reset_from_oracle_states(dataset, tiny_model):
+    def run(seed):
+        env = gym.make_vec("eor/HopperModel-v0", num_envs=16, model_path=tiny_model, rollout_length=3)
+        out = [env.reset(seed=seed)[0]]
+        acts = np.random.default_rng(0).uniform(-1, 1, size=(3, 16, 3))
+        out += [env.step(a)[0] for a in acts]
+        return np.stack(out)
+
+    assert np.array_equal(run(3), run(3)) and not np.array_equal(run(3), run(4))
+    tr = load_transitions(dataset)
+    single = make_model_env(model_path=tiny_model)
+    obs, _ = single.reset(seed=0, options={"qpos": tr["qpos"][7], "qvel": tr["qvel"][7]})
+    np.testing.assert_allclose(obs, tr["observations"][7], rtol=0, atol=0)
+
+
+def test_bfloat16_predictions_are_close_to_float32(dataset, tiny_model):
+    f32 = make_model_vector_env(64, dataset_id=dataset, model_path=tiny_model)
+    b16 = make_model_vector_env(64, dataset_id=dataset, model_path=tiny_model, dtype="bfloat16")
+    obs, _ = f32.reset(seed=0)
+    act = np.zeros((64, 3))
+    m32, s32 = f32.dynamics.predict(obs, act)
+    m16, s16 = b16.dynamics.predict(obs, act)
+    assert not torch.equal(m32, m16)
+    torch.testing.assert_close(m16, m32, rtol=0.05, atol=0.05)
+    assert f32.dynamics.model.layers[0].weight.dtype == torch.float32  # the fp32 env's model is untouched
+
+
+def test_bad_arguments_raise_value_errors(dataset, tiny_model):
+    with pytest.raises(ValueError, match="unknown penalty"):
+        make_model_vector_env(2, dataset_id=dataset, model_path=tiny_model, penalty="bogus")
+    with pytest.raises(ValueError, match="dtype"):
+        make_model_vector_env(2, dataset_id=dataset, model_path=tiny_model, dtype="float16")
+    env = make_model_vector_env(2, dataset_id=dataset, model_path=tiny_model)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"shape \[2, 3\]"):
+        env.step(np.zeros((2, 4)))
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.full((2, 3), np.nan))
+
+
+def test_ids_are_registered_and_import_stays_light():
+    assert {"eor/HopperModel-v0", "eor/HalfCheetahModel-v0", "eor/Walker2dModel-v0"} <= set(gym.registry)
+    code = "import sys, eor_envs; assert 'torch' not in sys.modules, 'import eor_envs imported torch'"
+    subprocess.run([sys.executable, "-c", code], check=True)

@@ -1,0 +1,132 @@
+"""Ensemble training: learning lowers held-out NLL, early stopping, elites, resumable checkpoints."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+from conftest import TINY_CONFIG
+
+from eor_envs.learned.ensemble import EnsembleConfig, GaussianEnsemble
+from eor_envs.learned.training import TrainConfig, holdout_scores, make_training_arrays, train_ensemble
+
+
+def _transitions(episodes):
+    obs = np.concatenate([e["observations"][:-1] for e in episodes])
+    nxt = np.concatenate([e["observations"][1:] for e in episodes])
+    return {"observations": obs, "next_observations": nxt,
+            "actions": np.concatenate([e["actions"] for e in episodes]),
+            "rewards": np.concatenate([e["rewards"] for e in episodes]),
+            "terminals": np.concatenate([e["terminations"] for e in episodes])}
+
+
+def test_training_lowers_heldout_nll_and_mse(episodes):
+    result = train_ensemble(_transitions(episodes), dataclasses.replace(TINY_CONFIG, max_epochs=8))
+    assert np.all(result.holdout_nll < result.initial_holdout_nll - 0.05)
+    first = np.asarray(result.history[0]["holdout_mse"])
+    assert np.all(result.holdout_mse < first)
+    assert result.samples_per_s > 0
+
+
+def test_elites_are_the_best_heldout_members(episodes):
+    result = train_ensemble(_transitions(episodes), TINY_CONFIG)
+    elites = result.model.elites.numpy()
+    assert len(set(elites)) == TINY_CONFIG.num_elites
+    rest = np.setdiff1d(np.arange(TINY_CONFIG.num_members), elites)
+    assert result.holdout_mse[elites].max() <= result.holdout_mse[rest].min()
+
+
+def test_early_stopping_after_patience_epochs_without_improvement(episodes):
+    # lr = 1e-12: no member can improve by 1%, so training stops after 1 + patience epochs.
+    cfg = dataclasses.replace(TINY_CONFIG, lr=1e-12, max_epochs=50, patience=3)
+    result = train_ensemble(_transitions(episodes), cfg)
+    assert len(result.history) == 4
+    assert [r["since_update"] for r in result.history] == [0, 1, 2, 3]
+
+
+def test_each_member_keeps_its_best_weights(episodes):
+    # lr high enough to make held-out MSE go up and down: the kept MSE is each member's minimum.
+    cfg = dataclasses.replace(TINY_CONFIG, lr=3e-2, max_epochs=6, improvement_threshold=0.0)
+    result = train_ensemble(_transitions(episodes), cfg)
+    per_epoch = np.array([r["holdout_mse"] for r in result.history])
+    np.testing.assert_allclose(result.holdout_mse, per_epoch.min(axis=0), rtol=1e-5)
+
+
+def test_resumed_training_equals_uninterrupted(episodes, tmp_path):
+    tr = _transitions(episodes)
+    cfg = dataclasses.replace(TINY_CONFIG, max_epochs=4)
+    straight = train_ensemble(tr, cfg)
+    ckpt = tmp_path / "run.ckpt"
+
+    def interrupt(record):
+        if record["epoch"] == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train_ensemble(tr, cfg, checkpoint_path=ckpt, callback=interrupt)
+    assert ckpt.exists()
+    resumed = train_ensemble(tr, cfg, checkpoint_path=ckpt)
+    assert not ckpt.exists()  # removed once training finished
+    assert len(resumed.history) == 4
+    for k, v in straight.model.state_dict().items():
+        torch.testing.assert_close(resumed.model.state_dict()[k], v, rtol=0, atol=0)
+
+
+def test_checkpoint_of_another_run_is_refused(episodes, tmp_path):
+    tr = _transitions(episodes)
+    ckpt = tmp_path / "run.ckpt"
+
+    def interrupt(record):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train_ensemble(tr, TINY_CONFIG, checkpoint_path=ckpt, callback=interrupt, identity={"dataset_id": "a"})
+    with pytest.raises(ValueError, match="another training run"):
+        train_ensemble(tr, TINY_CONFIG, checkpoint_path=ckpt, identity={"dataset_id": "b"})
+
+
+def test_same_seed_same_model(episodes):
+    tr = _transitions(episodes)
+    cfg = dataclasses.replace(TINY_CONFIG, max_epochs=1)
+    a, b = train_ensemble(tr, cfg), train_ensemble(tr, cfg)
+    c = train_ensemble(tr, dataclasses.replace(cfg, seed=1))
+    w = lambda r: r.model.layers[0].weight  # noqa: E731
+    assert torch.equal(w(a), w(b)) and not torch.equal(w(a), w(c))
+
+
+@pytest.mark.parametrize(("n", "held_out"), [(600, 120), (6000, 1000)])
+def test_heldout_split_is_min_20_percent_or_1000(n, held_out):
+    rng = np.random.default_rng(0)
+    tr = {"observations": rng.normal(size=(n, 2)), "next_observations": rng.normal(size=(n, 2)),
+          "actions": rng.normal(size=(n, 1)), "rewards": rng.normal(size=n)}
+    cfg = TrainConfig(hidden=(8,), weight_decays=(0.0, 0.0), max_epochs=1, batch_size=1024,
+                      num_members=2, num_elites=1)
+    result = train_ensemble(tr, cfg)
+    assert (result.num_holdout, result.num_train) == (held_out, n - held_out)
+
+
+def test_bad_inputs_raise_clear_errors():
+    with pytest.raises(ValueError, match="lack 'rewards'"):
+        make_training_arrays({"observations": np.zeros((3, 2)), "actions": np.zeros((3, 1)),
+                              "next_observations": np.zeros((3, 2))})
+    with pytest.raises(ValueError, match="NaN or inf"):
+        make_training_arrays({"observations": np.full((3, 2), np.nan), "actions": np.zeros((3, 1)),
+                              "next_observations": np.zeros((3, 2)), "rewards": np.zeros(3)})
+    with pytest.raises(ValueError, match="num_elites"):
+        EnsembleConfig(obs_dim=2, act_dim=1, num_members=3, num_elites=4)
+    with pytest.raises(ValueError, match="weight_decays"):
+        TrainConfig(hidden=(8, 8)).ensemble_config(2, 1)
+
+
+def test_holdout_scores_shape_and_nll_of_a_perfect_mean():
+    model = GaussianEnsemble(EnsembleConfig(obs_dim=2, act_dim=1, num_members=3, num_elites=2,
+                                            hidden=(4,), weight_decays=(0.0, 0.0)))
+    x = torch.randn(10, 3)
+    with torch.no_grad():
+        mean, logvar = model(x)
+    mse, nll = holdout_scores(model, x, mean[0])
+    assert mse.shape == nll.shape == (3,) and mse[0] == 0.0
+    expected = 0.5 * (logvar[0] + np.log(2 * np.pi)).mean().item()
+    assert nll[0] == pytest.approx(expected, rel=1e-5)
