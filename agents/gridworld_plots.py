@@ -131,5 +131,6 @@ def load_runs(run_dirs: list[Path]) -> list[dict]:
     for d in run_dirs:
         spec = json.loads((d / "spec.json").read_text())
         runs.append({"dir": d, "agent": spec["agent"], "label": spec["label"], "seed": spec["seed"], "spec": spec,
-                     "metrics": read_metrics(d), "history": load_checkpoint(d / "history.pt")})
+                     "metrics": read_metrics(d),
+                     "history": load_checkpoint(d / "history.pt") if (d / "history.pt").is_file() else None})
     return runs

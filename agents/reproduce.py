@@ -48,6 +48,11 @@ def build_specs(args) -> list[GridRunSpec]:
     return specs
 
 
+def _cost(spec: GridRunSpec) -> float:
+    """Rough relative CPU cost of a run (critic passes dominate; the diversity term ~doubles them)."""
+    return spec.epochs * spec.updates_per_epoch * (1 + spec.num_critics * (2.0 if spec.eta > 0 else 1.0))
+
+
 def _worker(job):
     spec, out, device, resume = job
     return str(run_gridworld(spec, out, device=device, resume=resume, show_progress=True))
@@ -108,19 +113,36 @@ def plain_words(rows: list[dict], bound: float = 100.0) -> str:
     return "\n".join(lines)
 
 
+def summarize(root: Path) -> str:
+    """The results table of every run under `root` (finished or not), from metrics.csv alone."""
+    from .gridworld_plots import load_runs
+
+    dirs = sorted(d for d in root.iterdir() if (d / "metrics.csv").is_file() and (d / "spec.json").is_file())
+    runs = load_runs(dirs)
+    for r in runs:
+        spec = r["spec"]
+        r["label"] = (f"{spec['label']} w{spec['hidden']} r{spec['num_rollouts']} G{spec['updates_per_epoch']}"
+                      + (f" te{spec['target_entropy']:g}" if spec.get("target_entropy") is not None else ""))
+    return results_table(runs)[1]
+
+
 def reproduce_gridworld(args) -> int:
     from eor_envs.gridworld.core import GridWorldParams
 
     from .gridworld_plots import figure2, figure3, figure4, load_runs
 
     out = Path(args.out)
+    if args.summarize:
+        print(summarize(out))
+        return 0
     specs = build_specs(args)
     print(f"eor reproduce gridworld --preset {args.preset}: {len(specs)} runs into {out}/ with {args.jobs} "
           f"parallel job(s), one core each")
     for s in specs:
         print(f"  {s.run_name}: {s.label}, epochs={s.epochs}, rollouts/epoch={s.num_rollouts}, "
               f"updates/epoch={s.updates_per_epoch}, width={s.hidden}x{s.layers}")
-    jobs = [(s, out, args.device, not args.no_resume) for s in specs]
+    # Longest runs first, so that with 2 workers the two lanes finish close together.
+    jobs = [(s, out, args.device, not args.no_resume) for s in sorted(specs, key=_cost, reverse=True)]
     if args.jobs > 1 and len(jobs) > 1:
         with mp.get_context("spawn").Pool(min(args.jobs, len(jobs))) as pool:
             dirs = pool.map(_worker, jobs, chunksize=1)
@@ -170,4 +192,5 @@ def add_parser(subparsers, command: str) -> None:
     p.add_argument("--device", default="cpu")
     p.add_argument("--out", default="runs/gridworld")
     p.add_argument("--no-resume", action="store_true")
+    p.add_argument("--summarize", action="store_true", help="only print the table of every run under --out")
     p.set_defaults(func=reproduce_gridworld)

@@ -33,6 +33,7 @@ def cmd_list(args) -> int:
 
 def cmd_build(args) -> int:
     from .build import build_and_record, build_dataset
+    from .docs_table import fmt
 
     failed = 0
     for i in _ids(args.ids):
@@ -49,7 +50,7 @@ def cmd_build(args) -> int:
             continue
         match = {None: "no manifest entry", True: "matches manifest", False: "DIFFERS FROM MANIFEST"}
         status = "manifest updated" if args.update_manifest else match[report.matches_manifest]
-        print(f"{i}: {report.episodes} episodes, {report.steps} steps, mean return {report.mean_return:.1f} "
+        print(f"{i}: {report.episodes} episodes, {report.steps} steps, mean return {fmt(report.mean_return)} "
               f"(normalized {report.normalized_mean_return:.1f}), {report.size_bytes / 1e6:.1f} MB, "
               f"{time.time() - t0:.0f}s, {status}")
         failed += report.matches_manifest is False and not args.update_manifest
@@ -109,9 +110,11 @@ def cmd_select(args) -> int:
 
 
 def cmd_table(args) -> int:
-    from .docs_table import markdown_table
+    from .docs_table import markdown_table, policy_table
 
     print(markdown_table())
+    print()
+    print(policy_table())
     return 0
 
 

@@ -12,8 +12,10 @@ a seed and a size. The sources of each kind:
 * medexp  — half medium-policy, half expert-policy episodes (both stochastic).
 * noisy-optimal (grid world) — the closed-form optimal action plus N(0, 1) noise per axis, clipped.
 
-Sizes: 100k transitions per MuJoCo set (medexp 2 x 100k), 30k (1000 episodes) per grid-world set;
-whole episodes only, so a set holds the shortest run of episodes reaching its size.
+Sizes: 100k transitions per MuJoCo set (medexp: 50k medium + 50k expert), 30k (1000 episodes) per
+grid-world set; whole episodes only, so each source contributes the shortest run of episodes reaching
+its share. (D4RL's sets are 1M, medium-replay 0.2-0.4M and medexp 2M; ours are sized so that a build
+takes minutes on the project's 2 shared cores.)
 """
 
 from __future__ import annotations
@@ -118,7 +120,7 @@ def get_recipe(dataset_id: str) -> Recipe:
                       f"Stochastic medium SAC policy (about 1/3 of the expert's return) in {gym_id}. {state}")
     if kind == "medexp":
         half = Source(medium.policy, 0.5, True, medium.label)
-        return Recipe(dataset_id, gym_id, 2 * MUJOCO_SIZE, seed, (half, expert), sac,
+        return Recipe(dataset_id, gym_id, MUJOCO_SIZE, seed, (half, expert), sac,
                       f"Half medium-policy, half expert-policy episodes (stochastic SAC) in {gym_id}. {state}")
     return Recipe(dataset_id, gym_id, MUJOCO_SIZE, seed, _mixed_sources(env_name, sel), sac,
                   f"Replay of the SAC training run up to the medium checkpoint (D4RL medium-replay): warm-up random "

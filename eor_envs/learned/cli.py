@@ -1,6 +1,7 @@
 """`eor model train|eval`: train a dynamics ensemble on a dataset; report its quality against the oracle.
 
     eor model train --dataset eor/hopper/medium-v0            # -> eor_envs/learned/models/hopper/medium-v0.pt
+    eor model train --all --half                              # every MuJoCo dataset without a shipped model
     eor model eval  --dataset eor/hopper/medium-v0 --starts 1000
 
 Training resumes from `<out>.ckpt` when a run was interrupted (same dataset and settings).
@@ -11,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 
 
 def add_parser(subparsers, command: str) -> None:
@@ -19,8 +21,11 @@ def add_parser(subparsers, command: str) -> None:
     sub = p.add_subparsers(dest="model_command", metavar="ACTION", required=True)
 
     t = sub.add_parser("train", help="train an ensemble on a dataset (resumable)")
-    t.add_argument("--dataset", required=True, help="dataset id, e.g. eor/hopper/medium-v0")
-    t.add_argument("--out", help="model file (default: the shipped location of the dataset's model)")
+    what = t.add_mutually_exclusive_group(required=True)
+    what.add_argument("--dataset", nargs="+", help="dataset id(s), e.g. eor/hopper/medium-v0 (trained in turn)")
+    what.add_argument("--all", action="store_true",
+                      help="every MuJoCo dataset id whose shipped model file does not exist yet")
+    t.add_argument("--out", help="model file, with one --dataset (default: the dataset's shipped location)")
     t.add_argument("--max-epochs", type=int, default=None, help="cap on epochs (default: early stopping only)")
     t.add_argument("--members", type=int, default=7)
     t.add_argument("--elites", type=int, default=5)
@@ -31,7 +36,7 @@ def add_parser(subparsers, command: str) -> None:
     t.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     t.add_argument("--half", action="store_true", help="store the weights as float16 (half the file size)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
-    t.set_defaults(func=_train)
+    t.set_defaults(func=_reporting_errors(_train))
 
     e = sub.add_parser("eval", help="per-horizon error and per-step reward vs the oracle (table 3)")
     e.add_argument("--dataset", help="dataset id (default: the one the model was trained on)")
@@ -42,39 +47,64 @@ def add_parser(subparsers, command: str) -> None:
     e.add_argument("--deterministic", action="store_true", help="use the elites' mean prediction")
     e.add_argument("--seed", type=int, default=0)
     e.add_argument("--json", help="also write the report as JSON to this file")
-    e.set_defaults(func=_eval)
+    e.set_defaults(func=_reporting_errors(_eval))
+
+
+def _reporting_errors(func):
+    """Bad input (unknown dataset, missing model, a model of another dataset) -> a message, exit code 2."""
+    def run(args: argparse.Namespace) -> int:
+        try:
+            return func(args)
+        except (ValueError, FileNotFoundError) as err:
+            print(f"eor model {args.model_command}: {err}", file=sys.stderr)
+            return 2
+    return run
 
 
 def _train(args: argparse.Namespace) -> int:
     import torch
 
-    from .datasets import load_transitions, transitions_checksum
     from .env import shipped_model_path
+
+    torch.set_num_threads(args.threads)
+    if args.all:
+        from ..data.ids import MUJOCO_IDS
+        ids = [i for i in MUJOCO_IDS if not shipped_model_path(i).exists()]
+    else:
+        ids = list(args.dataset)
+    if args.out and len(ids) != 1:
+        raise SystemExit("eor model train: --out needs exactly one --dataset")
+    for dataset_id in ids:
+        _train_one(args, dataset_id, args.out or str(shipped_model_path(dataset_id)))
+    return 0
+
+
+def _train_one(args: argparse.Namespace, dataset_id: str, out: str) -> None:
+    import torch
+
+    from .datasets import load_transitions, transitions_checksum
     from .model_file import save_model
     from .training import TrainConfig, train_ensemble
 
-    torch.set_num_threads(args.threads)
-    out = args.out or str(shipped_model_path(args.dataset))
     config = TrainConfig(num_members=args.members, num_elites=args.elites, hidden=tuple(args.hidden),
                          weight_decays=_weight_decays(len(args.hidden)), lr=args.lr, batch_size=args.batch_size,
                          max_epochs=args.max_epochs, seed=args.seed)
-    transitions = load_transitions(args.dataset)
+    transitions = load_transitions(dataset_id)
     checksum = transitions_checksum(transitions)
     ckpt = out + ".ckpt"
     if os.path.exists(ckpt):
         print(f"resuming from {ckpt}")
     result = train_ensemble(transitions, config, checkpoint_path=ckpt, progress=not args.no_progress,
-                            identity={"dataset_id": args.dataset, "dataset_checksum": checksum})
+                            identity={"dataset_id": dataset_id, "dataset_checksum": checksum})
     info = {"epochs": len(result.history), "holdout_mse": result.holdout_mse.tolist(),
             "holdout_nll": result.holdout_nll.tolist(), "initial_holdout_nll": result.initial_holdout_nll.tolist(),
             "elites": result.model.elites.tolist(), "train_config": config.to_dict(),
             "num_transitions": len(transitions["observations"]), "torch_version": str(torch.__version__)}
-    save_model(out, result.model, args.dataset, checksum, info,
+    save_model(out, result.model, dataset_id, checksum, info,
                weight_dtype=torch.float16 if args.half else torch.float32)
-    print(f"saved {out} ({os.path.getsize(out) / 1e6:.2f} MB): {info['epochs']} epochs, "
+    print(f"{dataset_id}: saved {out} ({os.path.getsize(out) / 1e6:.2f} MB): {info['epochs']} epochs, "
           f"elites {info['elites']}, held-out MSE {[round(x, 5) for x in info['holdout_mse']]}, "
           f"{result.samples_per_s:.0f} samples/s")
-    return 0
 
 
 def _weight_decays(num_hidden: int) -> tuple[float, ...]:

@@ -19,14 +19,13 @@ a diagnostic mode, not the MOPO model.
 
 from __future__ import annotations
 
-import copy
 from collections.abc import Callable
 
 import gymnasium as gym
 import numpy as np
 import torch
 
-from .ensemble import GaussianEnsemble
+from .ensemble import GaussianEnsemble, InferenceForward
 from .penalties import get_penalty
 
 DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16}
@@ -38,19 +37,16 @@ class LearnedModelDynamics:
     def __init__(self, model: GaussianEnsemble, termination_fn: Callable[[np.ndarray], np.ndarray],
                  penalty: str | None = None, penalty_coef: float = 1.0, dtype: str = "float32",
                  observe_fn: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
-                 chunk_size: int = 1024, deterministic: bool = False):
+                 chunk_size: int = 4096, deterministic: bool = False):
         if dtype not in DTYPES:
             raise ValueError(f"dtype must be one of {sorted(DTYPES)}, got {dtype!r}")
         if not np.isfinite(penalty_coef):
             raise ValueError(f"penalty_coef must be finite, got {penalty_coef}")
         if int(chunk_size) < 1:
             raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
-        self.model = model
-        if DTYPES[dtype] != torch.float32:  # low precision for the matmuls only; standardizer, bounds stay fp32
-            self.model = copy.deepcopy(model)
-            for layer in self.model.layers:
-                layer.to(DTYPES[dtype])
-        self.model.eval()
+        self.model = model.eval()
+        # Low precision for the matmuls only; the standardizer and log-variance bounds stay fp32.
+        self.forward = InferenceForward(model, DTYPES[dtype])
         cfg = model.config
         self.obs_dim, self.act_dim = cfg.obs_dim, cfg.act_dim
         self.num_members = cfg.num_members
@@ -100,7 +96,7 @@ class LearnedModelDynamics:
         x = torch.from_numpy(np.concatenate([obs, actions], axis=1).astype(np.float32))
         means, stds = [], []
         for start in range(0, len(x), self.chunk_size):
-            mean, logvar = self.model(x[start:start + self.chunk_size])
+            mean, logvar = self.forward(x[start:start + self.chunk_size])
             means.append(mean)
             stds.append(torch.exp(0.5 * logvar))
         return torch.cat(means, dim=1), torch.cat(stds, dim=1)

@@ -23,7 +23,7 @@ def shipped_model_path(dataset_id: str) -> Path:
 def make_model_vector_env(num_envs: int = 1, task: str | TaskSpec | None = None, dataset_id: str | None = None,
                           model_path: str | os.PathLike | None = None, rollout_length: int = 5,
                           penalty: str | None = None, penalty_coef: float = 1.0, dtype: str = "float32",
-                          chunk_size: int = 1024, deterministic: bool = False,
+                          chunk_size: int = 4096, deterministic: bool = False,
                           starts: StartStates | None = None) -> TruncatedRolloutVectorEnv:
     """## Description
     `num_envs` k-step rollouts in a learned dynamics ensemble, in lockstep (one batched forward of
@@ -46,7 +46,8 @@ def make_model_vector_env(num_envs: int = 1, task: str | TaskSpec | None = None,
 
     ## Starting State
     Observations drawn uniformly (with replacement) from the dataset's observations, seeded by
-    `reset(seed=...)`; or from the sampler `starts` when given (then no dataset is read); or explicit ones via `reset(options={"observations": ...})` (alias `"states"`) or the oracle's
+    `reset(seed=...)`; or from the sampler `starts` when given (then no dataset is read); or
+    explicit ones via `reset(options={"observations": ...})` (alias `"states"`) or the oracle's
     `options={"qpos": ..., "qvel": ...}`, optionally with `"reset_mask"`.
 
     ## Episode End
@@ -71,6 +72,7 @@ def make_model_vector_env(num_envs: int = 1, task: str | TaskSpec | None = None,
     saved = load_model(model_path)
     explicit_dataset = dataset_id is not None
     dataset_id = saved.dataset_id if dataset_id is None else dataset_id
+    check_dataset(saved, dataset_id, None)  # a wrong id fails before any data is read
     data_task = task_from_dataset_id(dataset_id)
     spec = data_task if task is None else get_task(task)
     if spec.name != data_task.name:

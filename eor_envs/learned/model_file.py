@@ -71,12 +71,12 @@ def load_model(path: str | os.PathLike) -> SavedModel:
                       info=blob["info"], path=path)
 
 
-def check_dataset(saved: SavedModel, dataset_id: str, dataset_checksum: str) -> None:
-    """Refuse to use `saved` with any dataset but the one it was trained on."""
+def check_dataset(saved: SavedModel, dataset_id: str, dataset_checksum: str | None) -> None:
+    """Refuse to use `saved` with any dataset but the one it was trained on (checksum None: the id only)."""
     if dataset_id != saved.dataset_id:
         raise ValueError(f"model {saved.path} was trained on dataset {saved.dataset_id!r}, not {dataset_id!r}; "
                          f"train a model for it with `eor model train --dataset {dataset_id}`")
-    if dataset_checksum != saved.dataset_checksum:
+    if dataset_checksum is not None and dataset_checksum != saved.dataset_checksum:
         raise ValueError(f"model {saved.path} was trained on a different version of {dataset_id!r} "
                          f"(checksum {saved.dataset_checksum[:12]}..., the dataset now has "
                          f"{dataset_checksum[:12]}...); retrain it with `eor model train --dataset {dataset_id}`")

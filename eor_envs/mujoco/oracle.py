@@ -11,7 +11,7 @@ of that MjData. The oracle state is (qpos, qvel) only, so every oracle step star
 start: the state of an MjData right after `mj_resetData`, i.e. of a Gymnasium env just reset. One
 oracle step is then bit-identical to `env.reset(); env.unwrapped.set_state(qpos, qvel); env.step(a)`.
 Against a Gymnasium env that has stepped before (stale warm start), or over k consecutive
-Gymnasium steps, results differ only at the solver's tolerance (measured <= ~1e-12 in the state).
+Gymnasium steps, results differ only at the solver's tolerance (measured <= 3e-12; docs/mujoco.md).
 
 Divergence. On NaN/inf/huge qpos, qvel or qacc MuJoCo prints a warning and silently *resets* the
 simulation to qpos0 (Gymnasium then returns a healthy-looking state). The oracle starts each step at
@@ -148,6 +148,8 @@ class MujocoOracleDynamics:
         """Next states [n, nq + nv] after holding each action for frame_skip physics steps, and a
         [n] bool flag of rows that diverged (their next state is meaningless)."""
         t, n = self.task, len(states)
+        if self._pool is None:
+            raise gym.error.ClosedEnvironmentError("the oracle dynamics were closed")
         init = np.empty((n, self._nstate))
         init[:] = self._template
         init[:, 0] = _START_TIME
@@ -161,7 +163,7 @@ class MujocoOracleDynamics:
         self._pool.rollout(self._models, self._datas, init, control, nstep=t.frame_skip, skip_checks=True,
                            state=out, sensordata=self._no_sensors(n))
         last = out[:, -1]
-        nxt = last[:, self._qpos_at:self._qvel_at + t.nv]
+        nxt = np.ascontiguousarray(last[:, self._qpos_at:self._qvel_at + t.nv])  # not a view pinning `out`
         diverged = (last[:, 0] < _START_TIME) | ~np.isfinite(nxt).all(axis=1)
         return nxt, diverged
 

@@ -34,26 +34,13 @@ def dataset_start_states(dataset_id: str, task: TaskSpec | str | None = None) ->
 
 def _read_qpos_qvel(dataset_id: str) -> tuple[np.ndarray, np.ndarray]:
     """(qpos [N, nq], qvel [N, nv]) of every transition's start state: the one place a dataset is read."""
-    try:
-        from ..data import load_transitions
-    except ImportError:  # the datasets package is optional here; fall back to Minari itself
-        load_transitions = None
-    if load_transitions is not None:
-        data = load_transitions(dataset_id)
-        return np.asarray(data["qpos"]), np.asarray(data["qvel"])
-    import minari
+    from ..data import load_transitions  # imported here: building an env without a dataset needs no h5py
 
-    dataset = minari.load_dataset(dataset_id)
-    qpos, qvel = [], []
-    for episode in dataset.iterate_episodes():
-        infos = episode.infos or {}
-        if "qpos" not in infos or "qvel" not in infos:
-            raise ValueError(f"dataset {dataset_id!r} carries no infos['qpos'] / infos['qvel']; "
-                             "the oracle needs the full simulator state at each step")
-        n = len(episode.actions)  # T transitions; infos hold T + 1 states
-        qpos.append(np.asarray(infos["qpos"])[:n])
-        qvel.append(np.asarray(infos["qvel"])[:n])
-    return np.concatenate(qpos), np.concatenate(qvel)
+    data = load_transitions(dataset_id)
+    if "qpos" not in data or "qvel" not in data:
+        raise ValueError(f"dataset {dataset_id!r} carries no infos['qpos'] / infos['qvel']; "
+                         "the oracle needs the full simulator state at each step")
+    return np.asarray(data["qpos"]), np.asarray(data["qvel"])
 
 
 class V5ResetStarts:

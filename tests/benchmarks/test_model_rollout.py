@@ -6,11 +6,14 @@ freshly initialized: compute does not depend on the weights, and HalfCheetah nev
 every one of the 50,000 rows runs all 5 steps (FLOPs = 5 * 50,000 * flops_per_sample exactly).
 extra_info holds gflops, matmul_peak_gflops, fraction_of_peak, threads (and samples_per_s for
 training). With `--benchmark-disable` each case runs once on a 10x smaller batch (a smoke test).
-Issue target: <= 2 s for the fp32 rollout on 2 cores.
+Issue target: <= 2 s for the fp32 rollout on 2 cores. Threads: `EOR_BENCH_THREADS` (default: torch's
+default, the cores); on a machine shared with other jobs use 1, since OpenMP's barriers make
+2 threads on 2 busy cores several times slower than 1.
 """
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -25,6 +28,15 @@ from eor_envs.rollout import ArrayStarts, TruncatedRolloutVectorEnv
 
 TASK = get_task("halfcheetah")
 K = 5
+THREADS = int(os.environ.get("EOR_BENCH_THREADS", torch.get_num_threads()))
+
+
+@pytest.fixture(autouse=True)
+def bench_threads():
+    before = torch.get_num_threads()
+    torch.set_num_threads(THREADS)
+    yield
+    torch.set_num_threads(before)
 
 
 def matmul_peak_gflops(dtype: torch.dtype, size: int = 2048, reps: int = 5) -> float:
@@ -60,14 +72,16 @@ def test_model_rollout_50k_k5_mopo(benchmark, dtype):
         return out
 
     benchmark.group = f"model rollout n={n} k={K} mopo"
+    peak_before = 0.0 if benchmark.disabled else matmul_peak_gflops(DTYPES[dtype])
     obs, rew, term, trunc, info = benchmark.pedantic(rollout, rounds=1 if benchmark.disabled else 3,
-                                                     iterations=1, warmup_rounds=0 if benchmark.disabled else 1)
+                                                     iterations=1)
     assert trunc.all() and not term.any()  # every row ran all K steps: the FLOP count below is exact
     assert np.isfinite(obs).all() and np.all(info["penalty"] > 0)
     if not benchmark.disabled:
         seconds = benchmark.stats.stats.median
         gflops = dyn.flops_per_step(n) * K / seconds / 1e9
-        peak = matmul_peak_gflops(DTYPES[dtype])
+        # the machine may be shared: the peak is the better of just before and just after the rollouts
+        peak = max(peak_before, matmul_peak_gflops(DTYPES[dtype]))
         benchmark.extra_info.update(seconds=seconds, gflops=gflops, matmul_peak_gflops=peak,
                                     fraction_of_peak=gflops / peak, threads=torch.get_num_threads(),
                                     target_s_fp32_2_cores=2.0)
@@ -80,11 +94,12 @@ def test_training_throughput(benchmark):
     tr = {"observations": obs, "next_observations": obs + 0.1 * rng.normal(size=obs.shape),
           "actions": rng.uniform(-1, 1, size=(n, TASK.act_dim)), "rewards": rng.normal(size=n)}
     cfg = TrainConfig(max_epochs=1)
+    peak_before = 0.0 if benchmark.disabled else matmul_peak_gflops(torch.float32)
     result = benchmark.pedantic(lambda: train_ensemble(tr, cfg), rounds=1, iterations=1)
     assert len(result.history) == 1 and result.samples_per_s > 0
     if not benchmark.disabled:
         # forward + backward ~ 3 forwards; samples_per_s counts each transition once (all 7 members)
         gflops = 3 * _model().flops_per_sample() * result.samples_per_s / 1e9
-        peak = matmul_peak_gflops(torch.float32)
+        peak = max(peak_before, matmul_peak_gflops(torch.float32))
         benchmark.extra_info.update(samples_per_s=result.samples_per_s, gflops=gflops, matmul_peak_gflops=peak,
                                     fraction_of_peak=gflops / peak, threads=torch.get_num_threads())

@@ -10,6 +10,7 @@ smoke test of the same code (a few seconds in all); the timed runs use the full 
 from __future__ import annotations
 
 import os
+import time
 import warnings
 
 import gymnasium as gym
@@ -61,11 +62,52 @@ def _batch(pool_states, n, seed=0):
     return pool_states[0][idx], pool_states[1][idx], actions
 
 
+def _raw_rollout(qpos, qvel, actions, threads):
+    """The same transitions as one raw `mujoco.rollout` call: nstep = K * frame_skip, each action held
+    frame_skip steps; returns a function running it (inputs prepared outside the timing)."""
+    spec, model = get_task(TASK), load_model(TASK)
+    datas = [mujoco.MjData(model) for _ in range(threads)]
+    nstate = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    init = np.zeros((len(qpos), nstate))
+    init[:, 1:1 + spec.nq], init[:, 1 + spec.nq:1 + spec.nq + spec.nv] = qpos, qvel
+    control = np.repeat(actions.transpose(1, 0, 2), spec.frame_skip, axis=1)  # [n, K * frame_skip, nu]
+    return lambda: mj_rollout.rollout(model, datas, init, control, persistent_pool=threads > 1)[0]
+
+
+def _gym_loop(qpos, qvel, actions):
+    """One transition at a time through Gymnasium, as a user without the oracle would do it."""
+    env = _gym_env()
+    env.reset(seed=0)
+
+    def loop():
+        for i in range(len(qpos)):
+            env.set_state(qpos[i], qvel[i])
+            env.step(actions[0, i])
+    return loop
+
+
+def _timed(fn) -> float:
+    t = time.perf_counter()
+    fn()
+    return time.perf_counter() - t
+
+
 @pytest.mark.parametrize("n", [10_000, 50_000])
-def test_oracle_env(benchmark, pool_states, n):
+def test_oracle_env_vs_raw_rollout_vs_gymnasium(benchmark, pool_states, n):
+    """Times the oracle env (the benchmark proper) and, in each round's untimed setup, raw
+    `mujoco.rollout` on the same states, actions and threads and the Gymnasium loop on the first
+    GYM_STEPS of them: interleaved, so that all three see the same machine load (a shared machine)."""
     n = _size(benchmark, n)
     qpos, qvel, actions = _batch(pool_states, n)
     env = make_oracle_vector_env(n, TASK, rollout_length=K, num_threads=THREADS)
+    raw = _raw_rollout(qpos, qvel, actions, THREADS)
+    gym_steps = min(n, _size(benchmark, GYM_STEPS))
+    loop = _gym_loop(qpos[:gym_steps], qvel[:gym_steps], actions)
+    raw_s, gym_s = [], []
+
+    def setup():
+        raw_s.append(_timed(raw))
+        gym_s.append(_timed(loop))
 
     def rollouts():
         env.reset(options={"qpos": qpos, "qvel": qvel})
@@ -74,52 +116,14 @@ def test_oracle_env(benchmark, pool_states, n):
         return out
 
     benchmark.group = f"hopper k={K} n={n}"
-    obs, _, _, trunc, info = benchmark.pedantic(rollouts, rounds=3, iterations=1, warmup_rounds=0)
-    assert trunc.sum() + info["diverged"].sum() <= n and np.isfinite(obs).all()
-    _record(benchmark, n * K)
+    obs, _, _, trunc, info = benchmark.pedantic(rollouts, setup=setup, rounds=3, iterations=1)
+    assert np.isfinite(obs).all() and not info["diverged"].any()
+    oracle = n * K / benchmark.stats.stats.median if not benchmark.disabled else n * K / _timed(rollouts)
+    raw_rate, gym_rate = n * K / np.median(raw_s), gym_steps / np.median(gym_s)
+    benchmark.extra_info.update({
+        "threads": THREADS, "transitions": n * K, "oracle_env_steps_per_s": oracle,
+        "raw_rollout_env_steps_per_s": raw_rate, "gymnasium_loop_env_steps_per_s": gym_rate,
+        "wrapper_overhead": raw_rate / oracle - 1.0, "speedup_vs_gymnasium": oracle / gym_rate,
+    })
 
 
-@pytest.mark.parametrize("n", [10_000, 50_000])
-def test_raw_mujoco_rollout(benchmark, pool_states, n):
-    """The same transitions as one raw call: nstep = K * frame_skip, each action held frame_skip steps."""
-    n = _size(benchmark, n)
-    qpos, qvel, actions = _batch(pool_states, n)
-    spec, model = get_task(TASK), load_model(TASK)
-    datas = [mujoco.MjData(model) for _ in range(THREADS)]
-    nstate = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS)
-    init = np.zeros((n, nstate))
-    init[:, 1:1 + spec.nq], init[:, 1 + spec.nq:1 + spec.nq + spec.nv] = qpos, qvel
-    control = np.repeat(actions.transpose(1, 0, 2), spec.frame_skip, axis=1)  # [n, K * frame_skip, nu]
-
-    def raw():
-        return mj_rollout.rollout(model, datas, init, control, persistent_pool=THREADS > 1)
-
-    benchmark.group = f"hopper k={K} n={n}"
-    state, _ = benchmark.pedantic(raw, rounds=3, iterations=1, warmup_rounds=0)
-    assert state.shape == (n, K * spec.frame_skip, nstate)
-    _record(benchmark, n * K)
-
-
-def test_gymnasium_python_loop(benchmark, pool_states):
-    """One transition at a time through Gymnasium, as a user without the oracle would do it."""
-    steps = _size(benchmark, GYM_STEPS)
-    qpos, qvel, actions = _batch(pool_states, steps)
-    env = _gym_env()
-    env.reset(seed=0)
-
-    def loop():
-        for i in range(steps):
-            env.set_state(qpos[i], qvel[i])
-            env.step(actions[0, i])
-
-    benchmark.group = "gymnasium set_state + step"
-    benchmark.pedantic(loop, rounds=3, iterations=1, warmup_rounds=0)
-    _record(benchmark, steps)
-
-
-def _record(benchmark, transitions: int) -> None:
-    benchmark.extra_info["transitions"] = transitions
-    benchmark.extra_info["threads"] = THREADS
-    stats = getattr(benchmark, "stats", None)
-    if stats is not None:  # None under --benchmark-disable
-        benchmark.extra_info["env_steps_per_s"] = transitions / stats.stats.median

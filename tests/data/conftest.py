@@ -22,6 +22,12 @@ def small_recipe(dataset_id: str, env_id: str, num_transitions: int, policy: str
 
 
 @pytest.fixture
+def make_recipe():
+    """`make_recipe(dataset_id, env_id, num_transitions, ...)`: a one-source random-policy recipe."""
+    return small_recipe
+
+
+@pytest.fixture
 def grid_recipe():
     return small_recipe("eor/gridworld/random-v0", "eor/GridWorld-v0", 300)
 

@@ -61,3 +61,11 @@ def test_dataset_action_starts_stay_inside_episodes():
     assert _dataset_action_starts(tr, 3).tolist() == [0, 1, 2, 5, 6, 7]
     with pytest.raises(ValueError, match="actions must be"):
         evaluate_model("unused.pt", actions="policy")
+
+
+def test_commands_report_bad_input_with_exit_code_2(dataset, tiny_model, tmp_path, capsys):
+    assert main(["model", "eval", "--model", str(tmp_path / "missing.pt")]) == 2
+    assert "no learned model" in capsys.readouterr().err
+    assert main(["model", "eval", "--model", str(tiny_model), "--dataset", "eor/hopper/medium-v0"]) == 2
+    assert "trained on dataset" in capsys.readouterr().err
+    assert main(["model", "train", "--dataset", "eor/nope/x-v0", "--out", str(tmp_path / "m.pt")]) == 2

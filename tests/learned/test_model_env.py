@@ -116,8 +116,8 @@ def test_model_is_refused_with_another_dataset(dataset, tiny_model, other_episod
     write_minari_dataset(OTHER_DATASET_ID, other_episodes)
     with pytest.raises(ValueError, match="trained on dataset 'eor/hopper/random-v0', not 'eor/hopper/medium-v0'"):
         make_model_vector_env(2, dataset_id=OTHER_DATASET_ID, model_path=tiny_model)
-    with pytest.raises(ValueError, match="halfcheetah dataset, not hopper"):
-        make_model_vector_env(2, task="hopper", dataset_id="eor/halfcheetah/medium-v0", model_path=tiny_model)
+    with pytest.raises(ValueError, match="is a hopper dataset, not halfcheetah"):  # e.g. eor/HalfCheetahModel-v0
+        make_model_vector_env(2, task="halfcheetah", model_path=tiny_model)
 
 
 def test_model_is_refused_with_a_changed_dataset(tiny_model, other_episodes):

@@ -130,3 +130,24 @@ def test_holdout_scores_shape_and_nll_of_a_perfect_mean():
     assert mse.shape == nll.shape == (3,) and mse[0] == 0.0
     expected = 0.5 * (logvar[0] + np.log(2 * np.pi)).mean().item()
     assert nll[0] == pytest.approx(expected, rel=1e-5)
+
+
+@pytest.mark.parametrize("fused", [True, False])
+def test_inference_forward_matches_the_training_forward(fused, monkeypatch):
+    from eor_envs.learned import ensemble
+
+    if not fused:
+        monkeypatch.setattr(ensemble, "_fused_linear_available", lambda: False)
+    model = GaussianEnsemble(EnsembleConfig(obs_dim=5, act_dim=2), seed=3).eval()
+    model.set_standardizer(torch.randn(100, 7) * 3 + 1)
+    x = torch.randn(300, 7)
+    with torch.no_grad():
+        mean, logvar = model(x)
+    fwd = ensemble.InferenceForward(model)
+    assert fwd.fused == (fused and ensemble._fused_linear_available())
+    m2, lv2 = fwd(x)
+    torch.testing.assert_close(m2, mean, rtol=1e-4, atol=1e-5)
+    torch.testing.assert_close(lv2, logvar, rtol=1e-4, atol=1e-5)
+    m3, _ = ensemble.InferenceForward(model, torch.bfloat16)(x)
+    assert m3.dtype == torch.float32 and not torch.equal(m3, mean)
+    torch.testing.assert_close(m3, mean, rtol=0.1, atol=0.1)

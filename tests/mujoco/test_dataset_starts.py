@@ -64,7 +64,7 @@ def test_dataset_of_another_task_or_without_states_is_refused():
     with pytest.raises(ValueError, match="not a Hopper-v5 dataset"):
         make_oracle_vector_env(2, "hopper", dataset_id="eor/walker2d/random-v0")
     build_tiny_dataset("eor/halfcheetah/random-v0", "HalfCheetah-v5", with_state=False)
-    with pytest.raises((ValueError, KeyError), match="qpos"):
+    with pytest.raises(ValueError, match="qpos"):
         make_oracle_vector_env(2, "halfcheetah", dataset_id="eor/halfcheetah/random-v0")
 
 

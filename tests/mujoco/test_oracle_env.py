@@ -156,3 +156,11 @@ def test_dataset_and_starts_are_exclusive():
         make_oracle_vector_env(1, "hopper", dataset_id="eor/walker2d/random-v0")
     with pytest.raises(ValueError, match="unknown MuJoCo task"):
         make_oracle_vector_env(1, "ant")
+
+
+def test_closed_env_refuses_to_step():
+    env = make_oracle_vector_env(2, "hopper", num_threads=2)
+    env.reset(seed=0)
+    env.close()
+    with pytest.raises(gym.error.ClosedEnvironmentError):
+        env.step(np.zeros((2, 3)))
