@@ -96,13 +96,16 @@ def _train_one(args: argparse.Namespace, dataset_id: str, out: str) -> None:
         print(f"resuming from {ckpt}")
     result = train_ensemble(transitions, config, checkpoint_path=ckpt, progress=not args.no_progress,
                             identity={"dataset_id": dataset_id, "dataset_checksum": checksum})
-    info = {"epochs": len(result.history), "holdout_mse": result.holdout_mse.tolist(),
+    early = bool(result.history) and result.history[-1]["since_update"] >= config.patience
+    info = {"epochs": len(result.history), "stopped_by": "early stopping" if early else "max epochs",
+            "holdout_mse": result.holdout_mse.tolist(),
             "holdout_nll": result.holdout_nll.tolist(), "initial_holdout_nll": result.initial_holdout_nll.tolist(),
             "elites": result.model.elites.tolist(), "train_config": config.to_dict(),
             "num_transitions": len(transitions["observations"]), "torch_version": str(torch.__version__)}
     save_model(out, result.model, dataset_id, checksum, info,
                weight_dtype=torch.float16 if args.half else torch.float32)
-    print(f"{dataset_id}: saved {out} ({os.path.getsize(out) / 1e6:.2f} MB): {info['epochs']} epochs, "
+    print(f"{dataset_id}: saved {out} ({os.path.getsize(out) / 1e6:.2f} MB): "
+          f"{info['epochs']} epochs ({info['stopped_by']}), "
           f"elites {info['elites']}, held-out MSE {[round(x, 5) for x in info['holdout_mse']]}, "
           f"{result.samples_per_s:.0f} samples/s")
 

@@ -23,7 +23,8 @@ def test_train_command_saves_a_model_recording_its_dataset(dataset, tmp_path, ca
     saved = load_model(out)
     assert saved.dataset_id == DATASET_ID
     assert saved.dataset_checksum == transitions_checksum(load_transitions(dataset))
-    assert saved.info["epochs"] == 2 and len(saved.info["elites"]) == 5
+    assert saved.info["epochs"] == 2 and saved.info["stopped_by"] == "max epochs"
+    assert len(saved.info["elites"]) == 5
     assert saved.model.config.hidden == (16, 16)
     assert "saved" in capsys.readouterr().out
 

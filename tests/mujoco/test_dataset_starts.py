@@ -9,8 +9,8 @@ import gymnasium as gym
 import minari
 import numpy as np
 import pytest
-from conftest import gym_env
 from minari.data_collector import EpisodeBuffer
+from oracle_helpers import gym_env
 
 from eor_envs.mujoco.evaluation_env import eval_env_id, make_eval_env
 from eor_envs.mujoco.oracle import make_oracle_vector_env

@@ -8,8 +8,8 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
-from conftest import dataset_like_states
 from gymnasium.utils.env_checker import check_env
+from oracle_helpers import dataset_like_states
 
 import eor_envs  # noqa: F401  (registers the ids)
 from eor_envs.mujoco.oracle import MujocoOracleDynamics, OracleRolloutVectorEnv, make_oracle_vector_env
@@ -164,3 +164,18 @@ def test_closed_env_refuses_to_step():
     env.close()
     with pytest.raises(gym.error.ClosedEnvironmentError):
         env.step(np.zeros((2, 3)))
+
+
+def test_without_dataset_starts_follow_v5_reset_distribution(task):
+    spec = get_task(task)
+    env = make_oracle_vector_env(4000, task, num_threads=1)
+    _, info = env.reset(seed=0)
+    init_qpos = env.dynamics.init_qpos
+    noise = {"hopper": 5e-3, "walker2d": 5e-3, "halfcheetah": 0.1}[task]
+    dq = info["qpos"] - init_qpos
+    assert np.abs(dq).max() <= noise and np.abs(dq).max() > 0.9 * noise  # U(-s, s) around init_qpos
+    if task == "halfcheetah":  # v5: init_qvel + s * N(0, 1)
+        assert abs(info["qvel"].std() - noise) < 0.01 and np.abs(info["qvel"]).max() > noise
+    else:
+        assert np.abs(info["qvel"]).max() <= noise
+    assert not spec.termination_from_state(info["qpos"], info["qvel"]).any()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import dataset_like_states, gym_env
+from oracle_helpers import dataset_like_states, gym_env
 
 from eor_envs.mujoco.tasks import TASKS, get_task, task_from_dataset_id
 
