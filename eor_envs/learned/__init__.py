@@ -14,4 +14,6 @@ Modules (torch is imported only by the modules that need it, never by this packa
 * :mod:`.env` — `make_model_vector_env` / `make_model_env` (ids `eor/{Hopper,HalfCheetah,Walker2d}Model-v0`).
 * :mod:`.quality` — model-vs-oracle prediction error and per-step reward (the `eor model eval` report).
 * :mod:`.cli` — the `eor model train|eval` command.
+* :mod:`.datasets` — transitions of a dataset (via `eor_envs.data.load_transitions`) and their checksum.
+* :mod:`.testing` — kwargs that build the model ids with an untrained model (registry-wide tests).
 """

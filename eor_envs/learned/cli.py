@@ -10,7 +10,6 @@ Training resumes from `<out>.ckpt` when a run was interrupted (same dataset and 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 
@@ -134,8 +133,7 @@ def _eval(args: argparse.Namespace) -> int:
     print(report.format())
     if args.json:
         from dataclasses import asdict
-        tmp = args.json + ".tmp"
-        with open(tmp, "w") as f:
-            json.dump(asdict(report), f, indent=2)
-        os.replace(tmp, args.json)
+
+        from ..atomic import atomic_write_json
+        atomic_write_json(args.json, asdict(report))
     return 0

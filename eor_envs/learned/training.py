@@ -21,8 +21,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import torch
 
+from ..atomic import atomic_torch_save
 from .ensemble import EnsembleConfig, GaussianEnsemble
-from .model_file import atomic_torch_save
 
 CHECKPOINT_FORMAT = 1
 

@@ -185,3 +185,16 @@ def test_ids_are_registered_and_import_stays_light():
     assert {"eor/HopperModel-v0", "eor/HalfCheetahModel-v0", "eor/Walker2dModel-v0"} <= set(gym.registry)
     code = "import sys, eor_envs; assert 'torch' not in sys.modules, 'import eor_envs imported torch'"
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_registry_kwargs_build_every_model_id_without_data(tmp_path):
+    from eor_envs.learned.testing import registry_make_kwargs
+
+    kwargs = registry_make_kwargs(tmp_path)
+    assert set(kwargs) == {"eor/HopperModel-v0", "eor/HalfCheetahModel-v0", "eor/Walker2dModel-v0"}
+    for env_id, kw in kwargs.items():
+        env = gym.make_vec(env_id, num_envs=3, **kw)
+        obs, _ = env.reset(seed=0)
+        for _ in range(5):
+            obs, _, term, trunc, _ = env.step(np.zeros(env.action_space.shape))
+        assert np.isfinite(obs).all() and trunc.all() and not term.any(), env_id
