@@ -98,7 +98,7 @@ def figure3(groups: dict[str, list[dict]], out: Path):
         for vals, name in ((other, "not edge-of-reach"), (edge, "edge-of-reach")):
             if len(vals):
                 ax.hist(np.clip(vals, 0, hi), bins=bins, alpha=0.6, density=True, label=f"{name} (n={len(vals)})")
-        ax.set_title(f"{label}\nVar_j Q_j(s', pi(s')) over training", fontsize=9)
+        ax.set_title(f"{label}\nVar_j Q_j(s', pi(s')) over training (last bin: >= 99th pct)", fontsize=8)
         ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(out, dpi=110)

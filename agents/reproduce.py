@@ -4,8 +4,9 @@
 
 Presets (every number below is a default of the command and printed into the outputs):
   demo   k = 5 variant `eor/GridWorldRolloutK5-v0` (the goal's y = 8 lies outside the 5-step reach
-         box), width 64, 1 seed, SAC vs SAC-OraclePatch vs RAVL; sized to finish in <= 15 min on
-         2 cores (one run per core).
+         box), width 64, 50,000 rollouts and 1,000 updates per epoch, 40 epochs, 1 seed: SAC vs
+         SAC-OraclePatch vs RAVL (N=3, eta=1). Measured ~9, ~10 and ~12 CPU-s per epoch: ~13 min
+         on 2 free cores (two lanes: RAVL | SAC then OraclePatch); proportionally longer on a busy machine.
   paper  the paper's stated setting k = 10 (`eor/GridWorldRollout-v0`), table 6's 50,000 rollouts
          per epoch, width 256, and the k = 5 variant beside it; 3 seeds. Hours on a CPU.
 Runs resume from their checkpoints (`--no-resume` to start over).
@@ -23,8 +24,9 @@ import numpy as np
 from .gridworld import GridRunSpec, run_gridworld
 
 PRESETS: dict[str, dict] = {
-    "demo": {"ks": (5,), "seeds": 1, "epochs": 30, "hidden": 64, "num_rollouts": 50_000, "updates": 1000,
-             "ravl": (10, 1.0)},
+    # RAVL (N=3, eta=1): the cheapest sweep setting that stayed bounded (see docs/agents.md).
+    "demo": {"ks": (5,), "seeds": 1, "epochs": 40, "hidden": 64, "num_rollouts": 50_000, "updates": 1000,
+             "ravl": (3, 1.0)},
     "paper": {"ks": (10, 5), "seeds": 3, "epochs": 150, "hidden": 256, "num_rollouts": 50_000, "updates": 1000,
               "ravl": (10, 1.0)},
 }
@@ -110,7 +112,11 @@ def plain_words(rows: list[dict], bound: float = 100.0) -> str:
         s += f"; {100 * r['_edge'].mean():.2f} % of buffer next states are edge-of-reach; policy ends near " \
              f"{r['final_state']}."
         lines.append(s)
-    return "\n".join(lines)
+    over = [r["agent"] for r in rows if r["_q"].mean() > bound]
+    learned = [r["agent"] for r in rows if r["_score"].mean() >= 50]
+    head = (f"In short: {', '.join(over) if over else 'no agent'} overestimated (mean Q above the bound "
+            f"{bound:.0f}); {', '.join(learned) if learned else 'no agent'} learned the task (score >= 50).")
+    return head + "\n" + "\n".join(lines)
 
 
 def summarize(root: Path) -> str:
@@ -160,12 +166,13 @@ def reproduce_gridworld(args) -> int:
         figure3(groups, out / f"figure3_k{k}.png")
         figure4(groups, out / f"figure4_k{k}.png", k, params)
         rows, md = results_table(ks)
-        env = ks[0]["spec"]["env_id"]
+        env = ks[0]["spec"]["env_id"] + ("" if k in (5, 10) else f" with rollout_length={k}, a variant")
         report.append(f"## k = {k} ({env})\n\n{md}\n{plain_words(rows)}\n")
     text = ("# eor reproduce gridworld: results\n\nColumns: normalized score of the final deterministic policy "
             "(100 = optimal, 0 = random); mean Q at buffer inputs (final, and max over training); Q error = "
             "min_j Q_j(s', pi(s')) - Q^pi(s', pi(s')) at edge-of-reach / other buffer next states (last "
-            "diagnostic); share of buffer next states that are edge-of-reach (final); share of buffer "
+            "diagnostic at which the buffer held such states; n/a: never); share of buffer next states that "
+            "are edge-of-reach (final); share of buffer "
             "transitions patched (OraclePatch, mean over epochs); mean final state of the evaluation "
             "episodes (goal (4, 8)).\n\n" + "\n".join(report))
     (out / "results.md").write_text(text)
