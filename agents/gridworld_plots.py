@@ -112,9 +112,10 @@ def figure4(groups: dict[str, list[dict]], out: Path, k: int, params: GridWorldP
         epochs = sorted(trajs)
         pick = [epochs[int(round(i))] for i in np.linspace(0, len(epochs) - 1, columns)] if epochs else []
         for ax, e in zip(row, pick, strict=False):
-            for t in trajs[e][:32]:
-                ax.plot(t[:, 0], t[:, 1], "-", lw=0.7, color=COLORS.get(runs[0]["agent"], "k"))
-                ax.plot(t[-1, 0], t[-1, 1], ".", ms=3, color="k")
+            t = trajs[e][:32]  # [m, k+1, 2]; one plot call, NaN rows separate the rollouts
+            sep = np.concatenate([t, np.full((len(t), 1, 2), np.nan)], axis=1).reshape(-1, 2)
+            ax.plot(sep[:, 0], sep[:, 1], "-", lw=0.7, color=COLORS.get(runs[0]["agent"], "k"))
+            ax.plot(t[:, -1, 0], t[:, -1, 1], ".", ms=3, color="k")
             _boxes(ax, k, params)
             ax.plot(*params.goal, "k*", ms=8)
             ax.set_xlim(-k - 4, k + 4)

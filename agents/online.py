@@ -7,6 +7,9 @@ at each checkpoint the current episode is cut (as a time-limit truncation, so va
 hence a resumed run starts exactly where an uninterrupted one would be. With `checkpoint_every` a
 multiple of the 1000-step time limit, HalfCheetah (which never terminates) is never cut.
 
+A finished run can be extended by resuming it with a larger `total_steps` (the replay buffer keeps every
+transition, so the result equals a run started with the larger budget).
+
 `python -m agents.online --tasks hopper halfcheetah walker2d --steps 50000` trains the tasks
 round-robin, one checkpoint interval at a time, so that an interrupted or time-limited run leaves
 every task equally far along (`--max-minutes`). Policies go to `<export>/<task>/actor_<step>.pt`
@@ -105,10 +108,14 @@ class OnlineRun:
 
     def _resume(self) -> None:
         state = load_checkpoint(self.state_path)
-        if state["config"] != asdict(self.config):
+        # total_steps may grow (extending a finished run); anything else must match.
+        saved, mine = dict(state["config"]), asdict(self.config)
+        if saved.pop("total_steps") > mine.pop("total_steps") or saved != mine:
             raise ValueError(f"{self.state_path} was written with a different config: {state['config']}")
         self.sac.load_state_dict(state["sac"])
-        self.buffer.load_state_dict(state["buffer"])
+        # The buffer never wraps (capacity = total_steps), so its write position is its size; the saved one
+        # reads 0 once the run filled it, which would overwrite the oldest data when a finished run is extended.
+        self.buffer.load_state_dict({**state["buffer"], "ptr": state["buffer"]["size"]})
         self.rng.bit_generator.state = state["rng"]
         self.step, self.episodes, self.index = state["step"], state["episodes"], state["index"]
         self.log.resume_from(self.step)

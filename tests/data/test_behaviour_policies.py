@@ -49,9 +49,17 @@ def test_online_run_resumes_bit_identically(tmp_path):
     a = load_actor_file(tmp_path / "pa" / "hopper" / "actor_0000300.pt")["actor"]
     b = load_actor_file(tmp_path / "pb" / "hopper" / "actor_0000300.pt")["actor"]
     assert all(torch.equal(a[k], b[k]) for k in a)
-    with pytest.raises(ValueError, match="different config"):
-        OnlineRun(OnlineConfig(task="hopper", total_steps=600, warmup_steps=150, checkpoint_every=150),
-                  tmp_path / "b", tmp_path / "pb")
+    with pytest.raises(ValueError, match="different config"):  # another batch size
+        OnlineRun(OnlineConfig(task="hopper", total_steps=300, warmup_steps=150, checkpoint_every=150,
+                               eval_episodes=1, batch_size=64, hidden=32), tmp_path / "b", tmp_path / "pb")
+    # Extending a finished run equals running with the larger budget from the start.
+    longer = OnlineConfig(task="hopper", total_steps=450, warmup_steps=150, checkpoint_every=150, eval_episodes=1,
+                          batch_size=32, hidden=32)
+    assert train_online(longer, tmp_path / "b", tmp_path / "pb").step == 450
+    train_online(longer, tmp_path / "c", tmp_path / "pc")
+    b = load_actor_file(tmp_path / "pb" / "hopper" / "actor_0000450.pt")["actor"]
+    c = load_actor_file(tmp_path / "pc" / "hopper" / "actor_0000450.pt")["actor"]
+    assert all(torch.equal(b[k], c[k]) for k in b)
 
 
 def test_online_config_validation():
