@@ -4,7 +4,9 @@
     eor model train --all --half                              # every MuJoCo dataset without a shipped model
     eor model eval  --dataset eor/hopper/medium-v0 --starts 1000
 
-Training resumes from `<out>.ckpt` when a run was interrupted (same dataset and settings).
+Training resumes from its checkpoint when a run was interrupted (same dataset and settings): by
+default `<project>/runs/model-checkpoints/<task>-<name>-v0.ckpt` (git-ignored) for shipped models,
+`<out>.ckpt` with `--out`.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ def add_parser(subparsers, command: str) -> None:
     what.add_argument("--all", action="store_true",
                       help="every MuJoCo dataset id whose shipped model file does not exist yet")
     t.add_argument("--out", help="model file, with one --dataset (default: the dataset's shipped location)")
+    t.add_argument("--checkpoint", help="resumable training state (default: see `eor model --help`)")
     t.add_argument("--max-epochs", type=int, default=None, help="cap on epochs (default: early stopping only)")
     t.add_argument("--members", type=int, default=7)
     t.add_argument("--elites", type=int, default=5)
@@ -71,14 +74,24 @@ def _train(args: argparse.Namespace) -> int:
         ids = [i for i in MUJOCO_IDS if not shipped_model_path(i).exists()]
     else:
         ids = list(args.dataset)
-    if args.out and len(ids) != 1:
-        raise SystemExit("eor model train: --out needs exactly one --dataset")
+    if (args.out or args.checkpoint) and len(ids) != 1:
+        raise SystemExit("eor model train: --out and --checkpoint need exactly one --dataset")
     for dataset_id in ids:
-        _train_one(args, dataset_id, args.out or str(shipped_model_path(dataset_id)))
+        out = args.out or str(shipped_model_path(dataset_id))
+        _train_one(args, dataset_id, out, args.checkpoint or _default_checkpoint(dataset_id, args.out))
     return 0
 
 
-def _train_one(args: argparse.Namespace, dataset_id: str, out: str) -> None:
+def _default_checkpoint(dataset_id: str, out: str | None) -> str:
+    """Beside --out; for shipped models under runs/ (git-ignored), not in the package's models/ folder."""
+    if out:
+        return out + ".ckpt"
+    from ..data.ids import project_root
+    name = dataset_id.split("/", 1)[1].replace("/", "-")  # eor/hopper/medium-v0 -> hopper-medium-v0
+    return str(project_root() / "runs" / "model-checkpoints" / f"{name}.ckpt")
+
+
+def _train_one(args: argparse.Namespace, dataset_id: str, out: str, ckpt: str) -> None:
     import torch
 
     from .datasets import load_transitions, transitions_checksum
@@ -90,7 +103,6 @@ def _train_one(args: argparse.Namespace, dataset_id: str, out: str) -> None:
                          max_epochs=args.max_epochs, seed=args.seed)
     transitions = load_transitions(dataset_id)
     checksum = transitions_checksum(transitions)
-    ckpt = out + ".ckpt"
     if os.path.exists(ckpt):
         print(f"resuming from {ckpt}")
     result = train_ensemble(transitions, config, checkpoint_path=ckpt, progress=not args.no_progress,
