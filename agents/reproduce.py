@@ -81,7 +81,8 @@ def results_table(runs: list[dict]) -> tuple[list[dict], str]:
                 return "n/a"
             return f"{vals.mean():.{d}f}" + (f" ± {vals.std():.{d}f}" if len(vals) > 1 else "")
         patched = np.array([np.nanmean(r["metrics"]["patched_share"]) for r in rs if "patched_share" in r["metrics"]])
-        rows.append({"agent": label, "seeds": len(rs), "epochs": int(rs[0]["metrics"]["epoch"][-1]),
+        epochs = "/".join(str(int(r["metrics"]["epoch"][-1])) for r in rs)  # per seed: partial runs show
+        rows.append({"agent": label, "seeds": len(rs), "epochs": epochs,
                      "score": fmt(last("score")), "final_mean_q": fmt(last("q_mean")),
                      "max_mean_q": fmt(np.array([np.nanmax(r["metrics"]["q_mean"]) for r in rs])),
                      "q_err_edge": fmt(last("q_err_edge")), "q_err_other": fmt(last("q_err_other")),
