@@ -4,28 +4,16 @@ renamed over the target, so a run killed mid-write never leaves a truncated chec
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 import torch
 
+from eor_envs.atomic import atomic_torch_save
+
 
 def save_checkpoint(path: str | os.PathLike, obj) -> Path:
     """torch.save `obj` to `path` atomically (temp file + os.replace). Returns the path."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save(obj, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return atomic_torch_save(obj, path)
 
 
 def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = "cpu"):
