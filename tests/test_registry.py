@@ -4,6 +4,7 @@ determinism, pickling, and single-env vs vector-env equality."""
 from __future__ import annotations
 
 import pickle
+import tempfile
 import warnings
 
 import gymnasium as gym
@@ -12,10 +13,13 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import eor_envs
+from eor_envs.learned.testing import registry_make_kwargs
 
 # Extra constructor arguments for ids that cannot be built bare (e.g. a dataset to start from).
 # Families register their needs here; a test fixture may build what they point at.
 MAKE_KWARGS: dict[str, dict] = {}
+# Learned-model ids need a model file and start states: an untrained model on healthy states will do.
+MAKE_KWARGS.update(registry_make_kwargs(tempfile.mkdtemp(prefix="eor-registry-")))
 
 IDS = eor_envs.registered_ids()
 
