@@ -18,6 +18,18 @@ import torch
 CORE_FIELDS = ("obs", "act", "rew", "next_obs", "done")
 
 
+def _full_batch(obs_dim, act_dim, extra_fields, obs, act, rew, next_obs, done, extra) -> dict[str, np.ndarray]:
+    """The checked core fields plus every declared extra field (zeros where not given)."""
+    batch = _check_batch(obs_dim, act_dim, obs, act, rew, next_obs, done)
+    n = len(batch["obs"])
+    unknown = set(extra) - set(extra_fields)
+    if unknown:
+        raise ValueError(f"unknown buffer fields {sorted(unknown)}; declared: {sorted(extra_fields)}")
+    for k, (shape, dt) in extra_fields.items():
+        batch[k] = np.asarray(extra[k], dtype=dt) if k in extra else np.zeros((n, *shape), dtype=dt)
+    return batch
+
+
 def _check_batch(obs_dim: int, act_dim: int, obs, act, rew, next_obs, done) -> dict[str, np.ndarray]:
     obs, act, next_obs = (np.asarray(x, dtype=np.float32) for x in (obs, act, next_obs))
     rew, done = np.asarray(rew, dtype=np.float32), np.asarray(done, dtype=np.float32)
@@ -56,15 +68,8 @@ class ReplayBuffer:
         return self.size
 
     def add(self, obs, act, rew, next_obs, done, **extra) -> None:
-        batch = _check_batch(self.obs_dim, self.act_dim, obs, act, rew, next_obs, done)
+        batch = _full_batch(self.obs_dim, self.act_dim, self.extra_fields, obs, act, rew, next_obs, done, extra)
         n = len(batch["obs"])
-        unknown = set(extra) - set(self.extra_fields)
-        if unknown:
-            raise ValueError(f"unknown buffer fields {sorted(unknown)}; "
-                             f"declared: {sorted(self.extra_fields)}")
-        for k in self.extra_fields:
-            batch[k] = np.asarray(extra[k]) if k in extra else np.zeros((n, *self.extra_fields[k][0]),
-                                                                        dtype=self.extra_fields[k][1])
         if n >= self.capacity:  # keep only the newest `capacity`
             for k, v in batch.items():
                 self.data[k][:] = v[n - self.capacity:]
@@ -123,14 +128,7 @@ class EpochReplayBuffer:
     def add(self, obs, act, rew, next_obs, done, **extra) -> None:
         if not self._epochs:
             raise ValueError("call new_epoch() before add()")
-        batch = _check_batch(self.obs_dim, self.act_dim, obs, act, rew, next_obs, done)
-        n = len(batch["obs"])
-        unknown = set(extra) - set(self.extra_fields)
-        if unknown:
-            raise ValueError(f"unknown buffer fields {sorted(unknown)}; "
-                             f"declared: {sorted(self.extra_fields)}")
-        for k, (shape, dt) in self.extra_fields.items():
-            batch[k] = np.asarray(extra[k], dtype=dt) if k in extra else np.zeros((n, *shape), dtype=dt)
+        batch = _full_batch(self.obs_dim, self.act_dim, self.extra_fields, obs, act, rew, next_obs, done, extra)
         cur = self._epochs[-1]
         for k, v in batch.items():
             cur[k] = np.concatenate([cur[k], v]) if k in cur else v
