@@ -24,9 +24,10 @@ import re
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
+
+from .atomic import atomic_write_json
 
 GRIDWORLD_ENV_ID = "eor/GridWorld-v0"
 EPISODE_SEED_STRIDE = 1_000_000  # episode j of seed s is reset with s * stride + j
@@ -349,24 +350,6 @@ def _describe(policy) -> str:
 
 
 # ----------------------------------------------------------------------------- CLI
-def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
-    """Write `text` to a temp file beside `path`, then rename it over `path` (never a torn file)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
-
-
-def write_json_atomic(path: str | os.PathLike, obj) -> Path:
-    """`obj` as indented JSON (NaN refused), written atomically."""
-    return write_text_atomic(path, json.dumps(obj, indent=2, allow_nan=False) + "\n")
-
-
 def add_parser(subparsers, command: str) -> None:
     p = subparsers.add_parser(command, help="score a policy on an eor evaluation env",
                               description=__doc__.split("\n\n")[0])
@@ -398,5 +381,5 @@ def _run(args) -> int:
     else:
         print(result.summary())
         if args.json:
-            print(f"wrote {write_json_atomic(args.json, result.to_dict())}")
+            print(f"wrote {atomic_write_json(args.json, result.to_dict(), allow_nan=False)}")
     return 0

@@ -15,7 +15,7 @@ import datetime as dt
 import sys
 from pathlib import Path
 
-from ..evaluation import write_json_atomic, write_text_atomic
+from ..atomic import atomic_write_json, atomic_write_text
 from .render import build_markdown, load_paper_reference, seed_scores
 from .schema import (
     SCHEMA_VERSION,
@@ -131,7 +131,7 @@ def _submit(args) -> int:
     if path.exists() and not args.replace:
         return _error("submit", f"{path} exists (one submission per track, dataset and algorithm); "
                                 "pass --replace to overwrite it")
-    write_json_atomic(path, sub)
+    atomic_write_json(path, sub, allow_nan=False)
     print(f"wrote {path}; now run `eor leaderboard build`")
     return 0
 
@@ -153,7 +153,7 @@ def _build(args) -> int:
             return 1
         print(f"{args.output} is up to date")
         return 0
-    write_text_atomic(args.output, text)
+    atomic_write_text(args.output, text)
     print(f"wrote {args.output}")
     return 0
 
