@@ -31,9 +31,13 @@ def _register_gridworld() -> None:
     )
 
 
+# (id prefix, task name) of the MuJoCo tasks; the oracle and the learned-model families share it.
+MUJOCO_TASKS = (("Hopper", "hopper"), ("HalfCheetah", "halfcheetah"), ("Walker2d", "walker2d"))
+
+
 def _register_mujoco_oracle() -> None:
     """eor/{Hopper,HalfCheetah,Walker2d}Oracle-v0: k-step rollouts in the true simulator."""
-    for prefix, task in (("Hopper", "hopper"), ("HalfCheetah", "halfcheetah"), ("Walker2d", "walker2d")):
+    for prefix, task in MUJOCO_TASKS:
         gym.register(
             id=f"eor/{prefix}Oracle-v0",
             entry_point="eor_envs.mujoco.oracle:make_oracle_env",
@@ -44,9 +48,9 @@ def _register_mujoco_oracle() -> None:
 
 def _register_learned_models() -> None:
     """eor/{Hopper,HalfCheetah,Walker2d}Model-v0: k-step rollouts in a learned ensemble."""
-    for name, task in (("Hopper", "hopper"), ("HalfCheetah", "halfcheetah"), ("Walker2d", "walker2d")):
+    for prefix, task in MUJOCO_TASKS:
         gym.register(
-            id=f"eor/{name}Model-v0",
+            id=f"eor/{prefix}Model-v0",
             entry_point="eor_envs.learned.env:make_model_env",
             vector_entry_point="eor_envs.learned.env:make_model_vector_env",
             kwargs={"task": task, "rollout_length": 5, "penalty": None, "penalty_coef": 1.0},
