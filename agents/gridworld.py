@@ -53,6 +53,7 @@ class GridRunSpec:
     diag_every: int = 5
     checkpoint_every: int = 5
     goal: tuple[float, float] = (4.0, 8.0)
+    bf16: bool = False  # bf16 autocast of the networks' forward passes
 
     def __post_init__(self):
         if self.agent not in AGENTS:
@@ -72,6 +73,8 @@ class GridRunSpec:
             name += f"_te{self.target_entropy:g}"
         if self.goal != (4.0, 8.0):
             name += f"_g{self.goal[0]:g},{self.goal[1]:g}"
+        if self.bf16:
+            name += "_bf16"
         return name
 
     @property
@@ -104,7 +107,7 @@ def run_gridworld(spec: GridRunSpec, out_dir: str | Path, device: str = "cpu", r
                                                    "device": device}, indent=1))
     env = make_env(spec)
     params = GridWorldParams(goal=spec.goal)
-    agent = SAC(sac_config_for(spec, device, autocast_bf16), seed=spec.seed)
+    agent = SAC(sac_config_for(spec, device, autocast_bf16 or spec.bf16), seed=spec.seed)
     hook = OraclePatch(params, spec.k) if spec.agent == "oracle" else None
     cfg = MBPOConfig(epochs=spec.epochs, num_rollouts=spec.num_rollouts, updates_per_epoch=spec.updates_per_epoch,
                      buffer_retain_epochs=spec.buffer_retain_epochs, patch_every=spec.patch_every,

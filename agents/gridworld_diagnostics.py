@@ -13,11 +13,13 @@
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from eor_envs.gridworld.core import GridWorldParams, edge_of_reach, sample_starts
+from eor_envs.gridworld.values import estimate_reference_returns, policy_q_value, undiscounted_return
 from eor_envs.gridworld.values import normalized_score as _normalized_score
-from eor_envs.gridworld.values import policy_q_value, undiscounted_return
 
 from .common.seeding import derive_seed
 
@@ -26,8 +28,20 @@ DIAG_COLUMNS = ("q_err_edge", "q_err_other", "q_true_edge", "q_true_other", "var
 
 
 def normalized_score(returns, params: GridWorldParams) -> np.ndarray:
-    """The grid world's normalized score; a variant env with the default goal scores the same."""
-    return _normalized_score(returns, GridWorldParams(goal=params.goal))
+    """The grid world's normalized score; a variant env with the default goal scores the same. For
+    another goal (the study's goal-position factor) the optimal and random reference returns are
+    estimated once from 200,000 mu0 episodes (standard error ~0.01, far below the differences reported)."""
+    default = GridWorldParams(goal=params.goal)
+    if default == GridWorldParams():
+        return _normalized_score(returns, default)
+    opt, rnd = _references(default)
+    return 100.0 * (np.asarray(returns, dtype=np.float64) - rnd) / (opt - rnd)
+
+
+@lru_cache(maxsize=8)
+def _references(params: GridWorldParams) -> tuple[float, float]:
+    ref = estimate_reference_returns(num=200_000, seed=0, params=params)
+    return ref["optimal"][0], ref["random"][0]
 
 
 class GridWorldDiagnostics:

@@ -19,7 +19,6 @@ with an `index.json` of their evaluation returns (the datasets' recipes read it)
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import time
 from dataclasses import asdict, dataclass
@@ -27,6 +26,8 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+
+from eor_envs.atomic import atomic_write_json
 
 from .common import CSVLogger, ReplayBuffer, derive_seed, limit_threads, load_checkpoint, save_checkpoint
 from .sac import SAC, SACConfig
@@ -174,9 +175,7 @@ class OnlineRun:
     def _write_index(self) -> None:
         doc = {"task": self.config.task, "gym_id": self.config.gym_id, "config": asdict(self.config),
                "checkpoints": self.index}
-        tmp = self.export / "index.json.tmp"
-        tmp.write_text(json.dumps(doc, indent=1) + "\n")
-        os.replace(tmp, self.export / "index.json")
+        atomic_write_json(self.export / "index.json", doc, indent=1)
 
 
 def train_online(config: OnlineConfig, run_dir: str | os.PathLike, export_dir: str | os.PathLike,

@@ -9,6 +9,8 @@ Presets (every number below is a default of the command and printed into the out
          on 2 free cores (two lanes: RAVL | SAC then OraclePatch); proportionally longer on a busy machine.
   paper  the paper's stated setting k = 10 (`eor/GridWorldRollout-v0`), table 6's 50,000 rollouts
          per epoch, width 256, and the k = 5 variant beside it; 3 seeds. Hours on a CPU.
+  study  every setting of the study (`agents.gridworld_study`), shared between --jobs workers (and
+         between sessions: runs are claimed, checkpointed and resumed); prints the grouped table.
 Runs resume from their checkpoints (`--no-resume` to start over).
 """
 
@@ -121,16 +123,40 @@ def plain_words(rows: list[dict], bound: float = 100.0) -> str:
 
 
 def summarize(root: Path) -> str:
-    """The results table of every run under `root` (finished or not), from metrics.csv alone."""
+    """The results table of every run under `root` (finished or not), from metrics.csv alone, one
+    table per study group (`agents.gridworld_study`)."""
     from .gridworld_plots import load_runs
+    from .gridworld_study import group_of
 
     dirs = sorted(d for d in root.iterdir() if (d / "metrics.csv").is_file() and (d / "spec.json").is_file())
-    runs = load_runs(dirs)
-    for r in runs:
+    groups: dict[str, list[dict]] = {}
+    for d, r in zip(dirs, load_runs(dirs), strict=True):
         spec = r["spec"]
+        goal = tuple(spec.get("goal", (4.0, 8.0)))
         r["label"] = (f"{spec['label']} w{spec['hidden']} r{spec['num_rollouts']} G{spec['updates_per_epoch']}"
-                      + (f" te{spec['target_entropy']:g}" if spec.get("target_entropy") is not None else ""))
-    return results_table(runs)[1]
+                      f" E{spec['epochs']}"
+                      + (f" te{spec['target_entropy']:g}" if spec.get("target_entropy") is not None else "")
+                      + (f" goal({goal[0]:g},{goal[1]:g})" if goal != (4.0, 8.0) else "")
+                      + (" bf16" if spec.get("bf16") else ""))
+        groups.setdefault(group_of(d.name), []).append(r)
+    return "\n".join(f"### {g}\n\n{results_table(rs)[1]}" for g, rs in sorted(groups.items()))
+
+
+def _study_worker(job) -> int:
+    from .gridworld_study import run_worker
+
+    return run_worker(*job)
+
+
+def run_study(args) -> int:
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"eor reproduce gridworld --preset study: {args.jobs} worker(s) into {out}/ (see agents/gridworld_study.py)")
+    with mp.get_context("spawn").Pool(args.jobs) as pool:
+        trained = pool.map(_study_worker, [(out, args.device)] * args.jobs, chunksize=1)
+    print(f"trained {sum(trained)} run(s) in this call\n")
+    print(summarize(out))
+    return 0
 
 
 def reproduce_gridworld(args) -> int:
@@ -142,6 +168,8 @@ def reproduce_gridworld(args) -> int:
     if args.summarize:
         print(summarize(out))
         return 0
+    if args.preset == "study":
+        return run_study(args)
     specs = build_specs(args)
     print(f"eor reproduce gridworld --preset {args.preset}: {len(specs)} runs into {out}/ with {args.jobs} "
           f"parallel job(s), one core each")
@@ -186,7 +214,7 @@ def add_parser(subparsers, command: str) -> None:
     p = subparsers.add_parser(command, help="reproduce the paper's grid-world edge-of-reach experiment",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("experiment", choices=["gridworld"])
-    p.add_argument("--preset", choices=sorted(PRESETS), default="demo")
+    p.add_argument("--preset", choices=[*sorted(PRESETS), "study"], default="demo")
     p.add_argument("--seeds", type=int, default=None, help="seeds per agent (default: preset)")
     p.add_argument("--agents", default="sac,oracle,ravl", help="comma-separated subset of sac,oracle,ravl")
     p.add_argument("--epochs", type=int, default=None)

@@ -114,6 +114,7 @@ class TruncatedRolloutVectorEnv(VectorEnv):
         self._terminated = np.zeros(self.num_envs, dtype=bool)
         self._truncated = np.zeros(self.num_envs, dtype=bool)
         self._np_random = np.random.default_rng()
+        self._info_fields: dict = {}  # key -> (per-env shape, dtype) of the dynamics' info
 
     @property
     def states(self) -> np.ndarray:
@@ -157,18 +158,22 @@ class TruncatedRolloutVectorEnv(VectorEnv):
         done = self._terminated | self._truncated
         if not done.any():  # the common case: one batched call, no masking copies
             nxt, rew, term, info = self.dynamics.step(self._states, actions, self.np_random)
+            self._info_fields = {k: (np.shape(v)[1:], np.asarray(v).dtype) for k, v in info.items()}
             self._t += 1
         else:
             run = ~done
             nxt, rew, term = self._states.copy(), np.zeros(self.num_envs), self._terminated.copy()
-            info = {}
             if run.any():
                 n_r, r_r, t_r, i_r = self.dynamics.step(self._states[run], actions[run], self.np_random)
                 nxt[run], rew[run], term[run] = n_r, r_r, t_r
-                for key, val in i_r.items():
-                    full = np.zeros((self.num_envs, *val.shape[1:]), dtype=val.dtype)
-                    full[run] = val
-                    info[key] = full
+                self._info_fields = {k: (np.shape(v)[1:], np.asarray(v).dtype) for k, v in i_r.items()}
+            else:
+                i_r = {}
+            # Done envs get zeros; the keys stay the same even when every env is done.
+            info = {k: np.zeros((self.num_envs, *shape), dtype=dtype)
+                    for k, (shape, dtype) in self._info_fields.items()}
+            for key, val in i_r.items():
+                info[key][run] = val
             self._t[run] += 1
         self._states = nxt
         self._terminated = np.asarray(term, dtype=bool)

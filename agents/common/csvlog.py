@@ -10,6 +10,8 @@ from pathlib import Path
 
 from tqdm.auto import tqdm
 
+from eor_envs.atomic import atomic_path
+
 
 class CSVLogger:
     """Appends one row per `log(row)`; columns are fixed by the first row written.
@@ -34,13 +36,11 @@ class CSVLogger:
     def resume_from(self, step: int) -> None:
         rows = [r for r in self.rows() if int(float(r[self.step_key])) <= step]
         self.fields = list(rows[0].keys()) if rows else None
-        tmp = self.path.with_suffix(".csv.tmp")
-        with open(tmp, "w", newline="") as f:
+        with atomic_path(self.path) as tmp, open(tmp, "w", newline="") as f:
             if rows:
                 w = csv.DictWriter(f, fieldnames=self.fields)
                 w.writeheader()
                 w.writerows(rows)
-        os.replace(tmp, self.path)
 
     def start_fresh(self) -> None:
         if self.path.exists():

@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..atomic import atomic_write_json
 from .ids import dataset_path, parse_dataset_id, shipped_dir
 
 MANIFEST_NAME = "manifest.json"
@@ -51,11 +51,7 @@ def record_entry(dataset_id: str, entry: dict) -> None:
     doc = load_manifest()
     doc["datasets"][dataset_id] = entry
     doc["datasets"] = dict(sorted(doc["datasets"].items()))
-    path = manifest_path()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(doc, indent=1) + "\n")
-    os.replace(tmp, path)
+    atomic_write_json(manifest_path(), doc, indent=1)
 
 
 @dataclass

@@ -14,12 +14,12 @@ the same reference scores. The grid world's reference scores are the exact-dynam
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
+from ..atomic import atomic_write_json
 from ..gridworld import OPTIMAL_RETURN, RANDOM_RETURN
 from .collect import collect_episodes
 from .ids import MUJOCO_TASKS, parse_dataset_id, shipped_dir
@@ -76,9 +76,7 @@ def select_policies(task: str, checkpoint_episodes: int = CHECKPOINT_EPISODES,
         "seed": SELECTION_SEED, "checkpoint_every": index["config"]["checkpoint_every"],
         "warmup_steps": index["config"]["warmup_steps"], "checkpoints": rows,
     }
-    tmp = pdir / "selection.json.tmp"
-    tmp.write_text(json.dumps(doc, indent=1) + "\n")
-    os.replace(tmp, pdir / "selection.json")
+    atomic_write_json(pdir / "selection.json", doc, indent=1)
     progress(f"{task}: expert step {expert['step']} ref_max {ref_max:.1f}, ref_min {ref_min:.1f}, "
              f"medium step {medium['step']} ({medium['return']:.1f} = {medium['return'] / ref_max:.2f} x expert)")
     return doc

@@ -9,11 +9,11 @@ and rewritten, so it can never serve stale or tampered data.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 
+from ..atomic import atomic_path
 from .ids import NAMESPACE, dataset_path, dataset_root
 from .manifest import file_sha256
 
@@ -67,10 +67,8 @@ def cache_path(dataset_id: str, root: Path) -> Path:
 def write_cache(dataset_id: str, root: Path, transitions: dict[str, np.ndarray], source_sha256: str) -> Path:
     """Save flat transitions for `dataset_id`, tagged with the sha256 of the file they came from."""
     path = cache_path(dataset_id, root)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.npz")
-    np.savez(tmp, __source_sha256__=np.array(source_sha256), **transitions)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:  # a file object: np.savez adds no ".npz"
+        np.savez(f, __source_sha256__=np.array(source_sha256), **transitions)
     return path
 
 

@@ -45,7 +45,10 @@ def add_parser(subparsers, command: str) -> None:
     e.add_argument("--model", help="model file (default: the dataset's shipped model)")
     e.add_argument("--starts", type=int, default=1000, help="number of start states")
     e.add_argument("--horizons", type=int, nargs="+", default=[1, 5, 10])
-    e.add_argument("--actions", choices=("dataset", "random"), default="dataset")
+    e.add_argument("--actions", choices=("dataset", "random", "policy"), default="dataset",
+                   help="dataset: the data's next actions; random: uniform; policy: a trained actor in closed "
+                        "loop (default: the task's shipped expert; see --policy)")
+    e.add_argument("--policy", help="actor file for --actions policy (the datasets/policies format)")
     e.add_argument("--deterministic", action="store_true", help="use the elites' mean prediction")
     e.add_argument("--seed", type=int, default=0)
     e.add_argument("--json", help="also write the report as JSON to this file")
@@ -141,7 +144,7 @@ def _eval(args: argparse.Namespace) -> int:
         raise SystemExit("eor model eval: give --dataset (uses its shipped model) or --model")
     report = evaluate_model(args.model, dataset_id=args.dataset, num_starts=args.starts,
                             horizons=tuple(args.horizons), actions=args.actions, seed=args.seed,
-                            deterministic=args.deterministic)
+                            deterministic=args.deterministic, policy_path=args.policy)
     print(report.format())
     if args.json:
         from dataclasses import asdict

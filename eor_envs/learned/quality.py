@@ -1,13 +1,19 @@
 """How good is a learned model? Rollouts in the model env and the oracle env from the same states.
 
-From `num_starts` dataset states, both envs run the same action sequences for max(horizons) steps:
-the dataset's own next actions ("dataset", only from states with that many steps left in their
-episode) or uniform random actions ("random"). Reported (the `eor model eval` table):
+From `num_starts` dataset states, both envs run max(horizons) steps with actions from one of:
+* "dataset": the dataset's own next actions (only from states with that many steps left in their
+  episode), the same open-loop sequence in both envs;
+* "random": uniform random actions, the same in both envs;
+* "policy": a trained agent, closed loop: each env acts with the deterministic actor at its OWN
+  states, as in the RAVL paper's table 3 (there: the agent being trained). The default actor is the
+  dataset's task expert (`datasets/policies/<task>/selection.json`); any shipped-format actor file
+  can be given (`policy_path`).
+Reported (the `eor model eval` table):
 
 * per horizon h: the L2 error between model and true observation after h steps, over the rollouts
   that neither env terminated before step h (mean, median, and the count);
 * the per-step reward in model vs true rollouts, mean and std over every step each env ran (the
-  RAVL paper's table 3 compares these; there the actions come from the trained agent).
+  RAVL paper's table 3 compares these).
 """
 
 from __future__ import annotations
@@ -52,14 +58,16 @@ def _dataset_action_starts(tr: dict[str, np.ndarray], horizon: int) -> np.ndarra
 
 def evaluate_model(model_path, dataset_id: str | None = None, num_starts: int = 1000,
                    horizons: tuple[int, ...] = (1, 5, 10), actions: str = "dataset", seed: int = 0,
-                   deterministic: bool = False) -> QualityReport:
+                   deterministic: bool = False, policy_path=None) -> QualityReport:
     """Compare the model env with the oracle env from the same `num_starts` dataset states."""
     from ..mujoco.oracle import make_oracle_vector_env
     from .datasets import load_transitions
     from .env import make_model_vector_env
 
-    if actions not in ("dataset", "random"):
-        raise ValueError(f"actions must be 'dataset' or 'random', got {actions!r}")
+    if actions not in ("dataset", "random", "policy"):
+        raise ValueError(f"actions must be 'dataset', 'random' or 'policy', got {actions!r}")
+    if policy_path is not None and actions != "policy":
+        raise ValueError("a policy file is only used with actions='policy'")
     if num_starts < 1 or not horizons or min(horizons) < 1:
         raise ValueError(f"need num_starts >= 1 and horizons >= 1, got {num_starts}, {horizons}")
     horizons = tuple(sorted(set(int(h) for h in horizons)))
@@ -76,6 +84,7 @@ def evaluate_model(model_path, dataset_id: str | None = None, num_starts: int = 
         raise ValueError(f"no episode of {dataset_id!r} has {H} steps left to replay its actions from")
     idx = pool[rng.integers(0, len(pool), size=num_starts)]
     qpos, qvel = tr["qpos"][idx], tr["qvel"][idx]
+    policy = _load_policy(task.name, policy_path, task.obs_dim) if actions == "policy" else None
     oracle_env = make_oracle_vector_env(num_starts, task=task, rollout_length=H, num_threads=1)
     try:
         m_obs, _ = model_env.reset(seed=seed, options={"observations": task.observe(qpos, qvel)})
@@ -85,12 +94,14 @@ def evaluate_model(model_path, dataset_id: str | None = None, num_starts: int = 
         errors, m_rew, o_rew = {}, [], []
         for t in range(1, H + 1):
             if actions == "dataset":
-                act = np.asarray(tr["actions"][idx + t - 1], dtype=np.float32)
-            else:
-                act = rng.uniform(-1, 1, size=(num_starts, task.act_dim)).astype(np.float32)
+                m_act = o_act = np.asarray(tr["actions"][idx + t - 1], dtype=np.float32)
+            elif actions == "random":
+                m_act = o_act = rng.uniform(-1, 1, size=(num_starts, task.act_dim)).astype(np.float32)
+            else:  # closed loop: each env's own states
+                m_act, o_act = policy.sample(m_obs, []), policy.sample(o_obs, [])
             both = m_alive & o_alive
-            m_obs, m_r, m_term, _, _ = model_env.step(act)  # no penalty: m_r is the model's reward
-            o_obs, o_r, o_term, _, _ = oracle_env.step(act)
+            m_obs, m_r, m_term, _, _ = model_env.step(m_act)  # no penalty: m_r is the model's reward
+            o_obs, o_r, o_term, _, _ = oracle_env.step(o_act)
             m_rew.append(m_r[m_alive])
             o_rew.append(o_r[o_alive])
             if t in horizons:
@@ -103,7 +114,22 @@ def evaluate_model(model_path, dataset_id: str | None = None, num_starts: int = 
     finally:
         oracle_env.close()
     m_rew, o_rew = np.concatenate(m_rew), np.concatenate(o_rew)
-    return QualityReport(dataset_id=dataset_id, model_path=str(model_env.model_path), actions=actions,
+    label = actions if policy is None else f"policy {policy.path}"
+    return QualityReport(dataset_id=dataset_id, model_path=str(model_env.model_path), actions=label,
                          num_starts=num_starts, horizon_error=errors,
                          reward_model=(float(m_rew.mean()), float(m_rew.std())),
                          reward_true=(float(o_rew.mean()), float(o_rew.std())), start_indices=idx.tolist())
+
+
+def _load_policy(task_name: str, policy_path, obs_dim: int):
+    """The deterministic actor of `policy_path`, or of the task's shipped expert."""
+    from ..data.policies import ActorPolicy
+    from ..data.reference import load_selection, policies_dir
+
+    if policy_path is None:
+        policy_path = policies_dir(task_name) / load_selection(task_name)["expert"]["file"]
+    policy = ActorPolicy(policy_path, stochastic=False)
+    if policy.obs_dim != obs_dim:
+        raise ValueError(f"policy {policy_path} takes {policy.obs_dim}-d observations, the task {task_name!r} "
+                         f"has {obs_dim}")
+    return policy

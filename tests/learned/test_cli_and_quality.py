@@ -6,13 +6,14 @@ import json
 
 import numpy as np
 import pytest
-from conftest import DATASET_ID
 
 from eor_envs.cli import main
 from eor_envs.learned.datasets import load_transitions, transitions_checksum
 from eor_envs.learned.env import make_model_vector_env
 from eor_envs.learned.model_file import load_model
 from eor_envs.learned.quality import _dataset_action_starts, evaluate_model
+
+from .conftest import DATASET_ID
 
 
 def test_train_command_saves_a_model_recording_its_dataset(dataset, tmp_path, capsys):
@@ -61,7 +62,35 @@ def test_dataset_action_starts_stay_inside_episodes():
     tr = {"observations": obs, "next_observations": nxt, "terminals": ends, "timeouts": ends}
     assert _dataset_action_starts(tr, 3).tolist() == [0, 1, 2, 5, 6, 7]
     with pytest.raises(ValueError, match="actions must be"):
-        evaluate_model("unused.pt", actions="policy")
+        evaluate_model("unused.pt", actions="bogus")
+    with pytest.raises(ValueError, match="only used with actions='policy'"):
+        evaluate_model("unused.pt", policy_path="actor.pt")
+
+
+def test_policy_actions_run_the_actor_closed_loop_in_both_envs(dataset, tiny_model):
+    # Step 1 starts from the same states, so both envs get the same actor action there: the horizon-1
+    # error is |model mean(s, pi(s)) - oracle step(s, pi(s))| of the shipped hopper expert.
+    from eor_envs.data.policies import ActorPolicy
+    from eor_envs.data.reference import load_selection, policies_dir
+    from eor_envs.mujoco.oracle import make_oracle_vector_env
+
+    report = evaluate_model(tiny_model, num_starts=30, horizons=(1, 3), deterministic=True, seed=1,
+                            actions="policy")
+    assert report.actions.startswith("policy ") and "actor_" in report.actions
+    tr = load_transitions(dataset)
+    idx = np.asarray(report.start_indices)
+    pi = ActorPolicy(policies_dir("hopper") / load_selection("hopper")["expert"]["file"], stochastic=False)
+    act = pi.sample(tr["observations"][idx], [])
+    env = make_model_vector_env(30, model_path=tiny_model)
+    means, _ = env.dynamics.predict(tr["observations"][idx], act)
+    pred = means[env.dynamics.elites].mean(dim=0).numpy()[:, :-1]
+    oracle = make_oracle_vector_env(30, task="hopper", rollout_length=1, num_threads=1)
+    oracle.reset(seed=0, options={"qpos": tr["qpos"][idx], "qvel": tr["qvel"][idx]})
+    true_next = oracle.step(act)[0]
+    oracle.close()
+    err = np.linalg.norm(pred - true_next, axis=1)
+    assert report.horizon_error[1]["mean"] == pytest.approx(err.mean(), rel=1e-5)
+    assert report.horizon_error[3]["count"] <= 30
 
 
 def test_commands_report_bad_input_with_exit_code_2(dataset, tiny_model, tmp_path, capsys):

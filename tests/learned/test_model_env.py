@@ -12,7 +12,6 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-from conftest import DATASET_ID, OTHER_DATASET_ID, write_minari_dataset
 from gymnasium.utils.env_checker import check_env
 
 import eor_envs  # noqa: F401  (registers the ids)
@@ -21,6 +20,8 @@ from eor_envs.learned.ensemble import EnsembleConfig, GaussianEnsemble
 from eor_envs.learned.env import make_model_env, make_model_vector_env
 from eor_envs.learned.model_file import save_model
 from eor_envs.learned.penalties import mopo_penalty
+
+from .conftest import DATASET_ID, OTHER_DATASET_ID, write_minari_dataset
 
 
 def _softplus(x):
@@ -110,6 +111,9 @@ def test_rollouts_stop_at_termination(dataset, tmp_path):
     assert all(np.array_equal(frozen[0], o) for o in frozen)  # no movement once terminated
     assert [float(s[1][0]) for s in steps[3:]] == [0.0, 0.0]
     np.testing.assert_allclose([s[1][0] for s in steps[:3]], 1.0, atol=0.05)
+    _, rew, _, _, info = env.step(np.zeros((2, 3)))  # every env is done: nothing runs, same info keys
+    assert set(info) == set(steps[0][4]) and (rew == 0).all()
+    assert info["member_means"].shape == steps[0][4]["member_means"].shape and not info["penalty"].any()
 
 
 def test_model_is_refused_with_another_dataset(dataset, tiny_model, other_episodes):

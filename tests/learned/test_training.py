@@ -7,10 +7,11 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
-from conftest import TINY_CONFIG
 
 from eor_envs.learned.ensemble import EnsembleConfig, GaussianEnsemble
 from eor_envs.learned.training import TrainConfig, holdout_scores, make_training_arrays, train_ensemble
+
+from .conftest import TINY_CONFIG
 
 
 def _transitions(episodes):

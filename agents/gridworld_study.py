@@ -1,0 +1,126 @@
+"""The grid-world study of issue 3 as data: every setting, in the order it is run, and a runner that
+any number of worker processes (on one or several sessions) can share.
+
+`eor reproduce gridworld --preset study --jobs 2` runs it into `runs/gridworld/`; the demo's runs
+(`make demo`) are the study's seed-0 main-k5 rows, so they are shared, not rerun, and only the demo
+trains them. `--summarize` prints the grouped table.
+Each worker claims the next unclaimed, unfinished run by creating `<run_dir>/claim` exclusively (the
+file holds the owner's pid and host; a claim whose process is gone is taken over), so two workers
+never train the same run, and a stopped study resumes from the runs' checkpoints.
+
+The groups, cheapest informative settings first (epochs are stated per group; all use 50,000
+rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless the group varies it):
+  main-k5     the demo setting (k = 5 variant, goal outside the reach box): SAC, SAC-OraclePatch,
+              RAVL (N=3, eta=1); seeds 1, 2 here (seed 0 is the demo); 40 epochs.
+  goal-2,4    the same three agents at k = 5 with the goal (2, 4) well inside the reach box: can the
+              bounded agents learn when rollouts see reward? 40 epochs, seed 0.
+  k10         the paper's stated k = 10 (width 64, not the paper's 256): the three agents, 50 epochs.
+  ravl-sweep  RAVL at k = 5: N in {3, 10} x eta in {0, 10}, and N = 10 eta = 1; 30 epochs, seed 0.
+  entropy     target entropy 0 (more exploration than -|A| = -2) for SAC-OraclePatch and RAVL (N=3, eta=1).
+  factors     SAC at k = 5 with 5,000 rollouts, with 250 updates per epoch, with width 256 (20 epochs),
+              and with bf16 autocast (against the demo's fp32 seed-0 run).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+from dataclasses import replace
+from pathlib import Path
+
+from .gridworld import GridRunSpec
+
+_SAC = GridRunSpec(agent="sac", k=5, epochs=40)
+_ORACLE = replace(_SAC, agent="oracle")
+_RAVL = replace(_SAC, agent="ravl", num_critics=3, eta=1.0)
+MAIN = (_SAC, _ORACLE, _RAVL)
+
+
+def study_specs() -> list[tuple[str, GridRunSpec]]:
+    """(group, spec) in run order: the first seed of every group before the later seeds."""
+    out: list[tuple[str, GridRunSpec]] = []
+    out += [("main-k5", replace(s, seed=1)) for s in MAIN]
+    out += [("goal-2,4", replace(s, goal=(2.0, 4.0))) for s in MAIN]
+    out += [("k10", replace(s, k=10, epochs=50)) for s in MAIN]
+    out += [("ravl-sweep", replace(_RAVL, num_critics=n, eta=eta, epochs=30))
+            for n, eta in ((3, 0.0), (10, 0.0), (10, 1.0), (3, 10.0), (10, 10.0))]
+    out += [("entropy", replace(s, target_entropy=0.0)) for s in (_ORACLE, _RAVL)]
+    out += [("main-k5", replace(s, seed=2)) for s in MAIN]
+    out += [("factors", replace(_SAC, num_rollouts=5000)), ("factors", replace(_SAC, updates_per_epoch=250)),
+            ("factors", replace(_SAC, hidden=256, epochs=20)), ("factors", replace(_SAC, bf16=True))]
+    out += [("k10", replace(s, k=10, epochs=50, seed=seed)) for seed in (1, 2) for s in MAIN]
+    return out
+
+
+def group_of(run_name: str) -> str:
+    """The study group of a run directory's name ('other' for runs outside the study)."""
+    groups = {s.run_name: g for g, s in study_specs()}
+    groups.update({replace(s, seed=0).run_name: "main-k5" for s in MAIN})  # the demo's runs
+    return groups.get(run_name, "other")
+
+
+def run_worker(out: str | Path, device: str = "cpu") -> int:
+    """Train claimed study runs until none is left; returns how many this worker trained."""
+    from .gridworld import run_gridworld
+
+    out = Path(out)
+    specs = [s for _, s in study_specs()]  # the seed-0 main-k5 runs are the demo's (`make demo`)
+    done = 0
+    while (spec := claim_next(out, specs)) is not None:
+        try:
+            run_gridworld(spec, out, device=device, show_progress=True)
+            done += 1
+        finally:
+            release(out, spec)
+    return done
+
+
+def _finished(run_dir: Path, spec: GridRunSpec) -> bool:
+    hist = run_dir / "history.pt"
+    if not hist.is_file() or not (run_dir / "metrics.csv").is_file():
+        return False
+    lines = (run_dir / "metrics.csv").read_text().strip().splitlines()
+    return len(lines) - 1 >= spec.epochs
+
+
+def _alive(claim: Path) -> bool:
+    try:
+        owner = json.loads(claim.read_text())
+    except (OSError, ValueError):
+        return False
+    if owner.get("host") != socket.gethostname():
+        return True  # another machine's claim: respect it
+    try:
+        os.kill(int(owner["pid"]), 0)
+    except (ProcessLookupError, ValueError, KeyError):
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def claim_next(out: Path, specs: list[GridRunSpec]) -> GridRunSpec | None:
+    """Claim the first spec that is neither finished nor claimed by a live process."""
+    for spec in specs:
+        run_dir = out / spec.run_name
+        if _finished(run_dir, spec):
+            continue
+        run_dir.mkdir(parents=True, exist_ok=True)
+        claim = run_dir / "claim"
+        if claim.exists():
+            if _alive(claim):
+                continue
+            claim.unlink(missing_ok=True)  # stale: its process is gone
+        try:
+            fd = os.open(claim, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            continue  # another worker won the race
+        with os.fdopen(fd, "w") as f:
+            json.dump({"pid": os.getpid(), "host": socket.gethostname()}, f)
+        return spec
+    return None
+
+
+def release(out: Path, spec: GridRunSpec) -> None:
+    (out / spec.run_name / "claim").unlink(missing_ok=True)

@@ -1,0 +1,71 @@
+"""The study runner: distinct runs, exclusive claims shared by workers, stale claims taken over,
+finished runs skipped; scores for the goal-position factor."""
+
+from __future__ import annotations
+
+import json
+import socket
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from agents.gridworld import GridRunSpec
+from agents.gridworld_diagnostics import normalized_score
+from agents.gridworld_study import MAIN, claim_next, group_of, release, study_specs
+from eor_envs.gridworld.core import GridWorldParams, optimal_actions, sample_starts
+from eor_envs.gridworld.values import undiscounted_return
+
+
+def test_every_study_run_has_its_own_directory_and_group():
+    specs = study_specs()
+    names = [s.run_name for _, s in specs]
+    assert len(names) == len(set(names))
+    assert {g for g, _ in specs} == {"main-k5", "goal-2,4", "k10", "ravl-sweep", "entropy", "factors"}
+    for group, spec in specs:
+        assert group_of(spec.run_name) == group
+    assert all(group_of(replace(s, seed=0).run_name) == "main-k5" for s in MAIN)  # the demo's runs
+    assert group_of("something_else") == "other"
+
+
+def _specs():
+    return [GridRunSpec(seed=s, epochs=2) for s in range(3)]
+
+
+def test_claims_are_exclusive_and_released(tmp_path):
+    specs = _specs()
+    a, b = claim_next(tmp_path, specs), claim_next(tmp_path, specs)
+    assert (a.seed, b.seed) == (0, 1)
+    release(tmp_path, a)
+    assert claim_next(tmp_path, specs).seed == 0  # released, not finished: claimable again
+    assert claim_next(tmp_path, specs).seed == 2
+    assert claim_next(tmp_path, specs) is None
+
+
+def test_a_dead_workers_claim_is_taken_over_and_finished_runs_are_skipped(tmp_path):
+    specs = _specs()
+    dead = tmp_path / specs[0].run_name
+    dead.mkdir()
+    (dead / "claim").write_text(json.dumps({"pid": 2**22 + 12345, "host": socket.gethostname()}))
+    done = tmp_path / specs[1].run_name
+    done.mkdir()
+    (done / "metrics.csv").write_text("epoch,score\n1,0\n2,0\n")
+    (done / "history.pt").write_bytes(b"x")
+    assert claim_next(tmp_path, specs).seed == 0  # the pid does not exist
+    assert claim_next(tmp_path, specs).seed == 2  # seed 1 finished its 2 epochs
+
+
+def test_other_hosts_claims_are_respected(tmp_path):
+    specs = _specs()[:1]
+    d = tmp_path / specs[0].run_name
+    d.mkdir()
+    (d / "claim").write_text(json.dumps({"pid": 1, "host": "another-machine"}))
+    assert claim_next(tmp_path, specs) is None
+
+
+@pytest.mark.parametrize("goal", [(4.0, 8.0), (2.0, 4.0)])
+def test_the_optimal_policy_scores_100_for_any_goal(goal):
+    params = GridWorldParams(goal=goal)
+    starts = sample_starts(np.random.default_rng(5), 20_000, params)
+    returns = undiscounted_return(lambda s: optimal_actions(s, params), starts, params)
+    assert normalized_score(returns, params).mean() == pytest.approx(100.0, abs=0.5)
