@@ -22,7 +22,10 @@ test: $(STAMP)
 	if [ $$rc -eq 5 ]; then echo "pytest collected no tests"; exit 1; fi; exit $$rc
 
 bench: $(STAMP)
-	$(PY) -m pytest -q tests/benchmarks --benchmark-only --benchmark-columns=median,iqr,rounds
+	mkdir -p runs
+	$(PY) -m pytest -q tests/benchmarks --benchmark-only --benchmark-columns=median,iqr,rounds \
+		--benchmark-json=runs/bench.json
+	$(PY) tests/benchmarks/report.py runs/bench.json
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

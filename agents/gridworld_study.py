@@ -15,7 +15,7 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
   goal-2,4    the same three agents at k = 5 with the goal (2, 4) well inside the reach box: can the
               bounded agents learn when rollouts see reward? 40 epochs, seed 0.
   k10         the paper's stated k = 10 (width 64, not the paper's 256): the three agents, 50 epochs.
-  ravl-sweep  RAVL at k = 5: N in {3, 10} x eta in {0, 10}, and N = 10 eta = 1; 30 epochs, seed 0.
+  ravl-sweep  RAVL at k = 5: N = 10 eta = 1 first, then N in {3, 10} x eta in {0, 10}; 30 epochs, seed 0.
   entropy     target entropy 0 (more exploration than -|A| = -2) for SAC-OraclePatch and RAVL (N=3, eta=1).
   factors     SAC at k = 5 with 5,000 rollouts, with 250 updates per epoch, with width 256 (20 epochs),
               and with bf16 autocast (against the demo's fp32 seed-0 run).
@@ -40,11 +40,13 @@ MAIN = (_SAC, _ORACLE, _RAVL)
 def study_specs() -> list[tuple[str, GridRunSpec]]:
     """(group, spec) in run order: the first seed of every group before the later seeds."""
     out: list[tuple[str, GridRunSpec]] = []
+    sweep = [("ravl-sweep", replace(_RAVL, num_critics=n, eta=eta, epochs=30))
+             for n, eta in ((10, 1.0), (3, 0.0), (10, 0.0), (3, 10.0), (10, 10.0))]
     out += [("main-k5", replace(s, seed=1)) for s in MAIN]
+    out += sweep[:1]  # N = 10, eta = 1: the paper's RAVL ensemble size, after N = 3 collapsed in the demo
     out += [("goal-2,4", replace(s, goal=(2.0, 4.0))) for s in MAIN]
     out += [("k10", replace(s, k=10, epochs=50)) for s in MAIN]
-    out += [("ravl-sweep", replace(_RAVL, num_critics=n, eta=eta, epochs=30))
-            for n, eta in ((3, 0.0), (10, 0.0), (10, 1.0), (3, 10.0), (10, 10.0))]
+    out += sweep[1:]
     out += [("entropy", replace(s, target_entropy=0.0)) for s in (_ORACLE, _RAVL)]
     out += [("main-k5", replace(s, seed=2)) for s in MAIN]
     out += [("factors", replace(_SAC, num_rollouts=5000)), ("factors", replace(_SAC, updates_per_epoch=250)),
