@@ -13,7 +13,8 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
   main-k5     the demo setting (k = 5 variant, goal outside the reach box): SAC, SAC-OraclePatch,
               RAVL (N=3, eta=1); seeds 1, 2 here (seed 0 is the demo); 40 epochs.
   goal-2,4    the same three agents at k = 5 with the goal (2, 4) well inside the reach box: can the
-              bounded agents learn when rollouts see reward? 40 epochs, seed 0.
+              bounded agents learn when rollouts see reward? 40 epochs, seed 0; also RAVL (N=10, eta=1)
+              and N = 3 without the diversity term (eta = 0, i.e. SAC-N).
   k10         the paper's stated k = 10 (width 64, not the paper's 256): the three agents, 50 epochs.
   ravl-sweep  RAVL at k = 5: N = 10 eta = 1 first, then N in {3, 10} x eta in {0, 10}; 30 epochs, seed 0.
   entropy     target entropy 0 (more exploration than -|A| = -2) for SAC-OraclePatch and RAVL (N=3, eta=1).
@@ -45,12 +46,16 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     out += [("main-k5", replace(s, seed=1)) for s in MAIN]
     out += sweep[:1]  # N = 10, eta = 1: the paper's RAVL ensemble size, after N = 3 collapsed in the demo
     out += [("goal-2,4", replace(s, goal=(2.0, 4.0))) for s in MAIN]
+    out += [("goal-2,4", replace(sweep[0][1], goal=(2.0, 4.0), epochs=40))]  # RAVL N = 10 when reward is seen
+    # RAVL N = 3 collapsed at goal (2, 4) where SAC learned: is it the diversity term or the 3-critic min?
+    out += [("goal-2,4", replace(_RAVL, goal=(2.0, 4.0), eta=0.0))]
     out += [("k10", replace(s, k=10, epochs=50)) for s in MAIN]
     out += sweep[1:]
-    out += [("entropy", replace(s, target_entropy=0.0)) for s in (_ORACLE, _RAVL)]
+    out += [("factors", replace(_SAC, bf16=True))]
     out += [("main-k5", replace(s, seed=2)) for s in MAIN]
+    out += [("entropy", replace(s, target_entropy=0.0)) for s in (_ORACLE, _RAVL)]
     out += [("factors", replace(_SAC, num_rollouts=5000)), ("factors", replace(_SAC, updates_per_epoch=250)),
-            ("factors", replace(_SAC, hidden=256, epochs=20)), ("factors", replace(_SAC, bf16=True))]
+            ("factors", replace(_SAC, hidden=256, epochs=20))]
     out += [("k10", replace(s, k=10, epochs=50, seed=seed)) for seed in (1, 2) for s in MAIN]
     return out
 
