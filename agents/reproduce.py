@@ -139,7 +139,7 @@ def summarize(root: Path) -> str:
                       + (f" goal({goal[0]:g},{goal[1]:g})" if goal != (4.0, 8.0) else "")
                       + (" bf16" if spec.get("bf16") else ""))
         groups.setdefault(group_of(d.name), []).append(r)
-    return "\n".join(f"### {g}\n\n{results_table(rs)[1]}" for g, rs in sorted(groups.items()))
+    return "\n".join(f"#### {g}\n\n{results_table(rs)[1]}" for g, rs in sorted(groups.items()))
 
 
 def _study_worker(job) -> int:
