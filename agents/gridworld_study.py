@@ -8,7 +8,7 @@ Each worker claims the next unclaimed, unfinished run by creating `<run_dir>/cla
 file holds the owner's pid and host; a claim whose process is gone is taken over), so two workers
 never train the same run, and a stopped study resumes from the runs' checkpoints.
 
-The groups, cheapest informative settings first (epochs are stated per group; all use 50,000
+The groups (`study_specs` gives the run order; epochs are stated per group; all use 50,000
 rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless the group varies it):
   main-k5     the demo setting (k = 5 variant, goal outside the reach box): SAC, SAC-OraclePatch,
               RAVL (N=3, eta=1); seeds 1, 2 here (seed 0 is the demo); 40 epochs.
@@ -30,7 +30,7 @@ import socket
 from dataclasses import replace
 from pathlib import Path
 
-from .gridworld import GridRunSpec
+from .gridworld import GridRunSpec, run_gridworld
 
 _SAC = GridRunSpec(agent="sac", k=5, epochs=40)
 _ORACLE = replace(_SAC, agent="oracle")
@@ -69,8 +69,6 @@ def group_of(run_name: str) -> str:
 
 def run_worker(out: str | Path, device: str = "cpu") -> int:
     """Train claimed study runs until none is left; returns how many this worker trained."""
-    from .gridworld import run_gridworld
-
     out = Path(out)
     specs = [s for _, s in study_specs()]  # the seed-0 main-k5 runs are the demo's (`make demo`)
     done = 0
