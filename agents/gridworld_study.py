@@ -54,9 +54,9 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     out += [("factors", replace(_SAC, bf16=True))]
     out += [("main-k5", replace(s, seed=2)) for s in MAIN]
     out += [("entropy", replace(s, target_entropy=0.0)) for s in (_ORACLE, _RAVL)]
-    out += [("factors", replace(_SAC, num_rollouts=5000)), ("factors", replace(_SAC, updates_per_epoch=250)),
-            ("factors", replace(_SAC, hidden=256, epochs=20))]
+    out += [("factors", replace(_SAC, num_rollouts=5000)), ("factors", replace(_SAC, updates_per_epoch=250))]
     out += [("k10", replace(s, k=10, epochs=50, seed=seed)) for seed in (1, 2) for s in MAIN]
+    out += [("factors", replace(_SAC, hidden=256, epochs=20))]  # ~4x the cost of a width-64 epoch
     return out
 
 
