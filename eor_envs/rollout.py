@@ -158,7 +158,7 @@ class TruncatedRolloutVectorEnv(VectorEnv):
         done = self._terminated | self._truncated
         if not done.any():  # the common case: one batched call, no masking copies
             nxt, rew, term, info = self.dynamics.step(self._states, actions, self.np_random)
-            self._info_fields = {k: (np.shape(v)[1:], np.asarray(v).dtype) for k, v in info.items()}
+            self._info_fields = _fields(info)
             self._t += 1
         else:
             run = ~done
@@ -166,7 +166,7 @@ class TruncatedRolloutVectorEnv(VectorEnv):
             if run.any():
                 n_r, r_r, t_r, i_r = self.dynamics.step(self._states[run], actions[run], self.np_random)
                 nxt[run], rew[run], term[run] = n_r, r_r, t_r
-                self._info_fields = {k: (np.shape(v)[1:], np.asarray(v).dtype) for k, v in i_r.items()}
+                self._info_fields = _fields(i_r)
             else:
                 i_r = {}
             # Done envs get zeros; the keys stay the same even when every env is done.
@@ -209,6 +209,11 @@ class SingleRolloutEnv(gym.Env):
     def step(self, action):
         obs, rew, term, trunc, info = self.vector_env.step(np.asarray(action)[None])
         return obs[0], float(rew[0]), bool(term[0]), bool(trunc[0]), _unbatch(info)
+
+
+def _fields(info: dict) -> dict:
+    """key -> (per-env shape, dtype) of a batched info dict (to fill done envs with zeros)."""
+    return {k: (np.shape(v)[1:], np.asarray(v).dtype) for k, v in info.items()}
 
 
 def _unbatch(info: dict) -> dict:
