@@ -16,10 +16,12 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               bounded agents learn when rollouts see reward? 40 epochs, seed 0; also RAVL (N=10, eta=1)
               and N = 3 without the diversity term (eta = 0, i.e. SAC-N).
   k10         the paper's stated k = 10 (width 64, not the paper's 256): the three agents, 50 epochs.
-  ravl-sweep  RAVL at k = 5: N = 10 eta = 1 first, then N in {3, 10} x eta in {0, 10}; 30 epochs, seed 0.
+  ravl-sweep  RAVL at k = 5: N = 10 eta = 1 first, then N in {3, 10} x eta in {0, 10}, then N in {5, 7} x
+              eta in {0, 1} and eta = 0.1 for N in {3, 10}; 30 epochs, seed 0.
   entropy     target entropy 0 (more exploration than -|A| = -2) for SAC-OraclePatch and RAVL (N=3, eta=1).
   factors     SAC at k = 5 with 5,000 rollouts, with 250 updates per epoch, with width 256 (20 epochs),
               and with bf16 autocast (against the demo's fp32 seed-0 run).
+  paper       runs of `--preset paper` (k = 10, width 256, 150 epochs): SAC, then SAC-OraclePatch; seed 0.
 """
 
 from __future__ import annotations
@@ -31,11 +33,20 @@ from dataclasses import replace
 from pathlib import Path
 
 from .gridworld import GridRunSpec, run_gridworld
+from .reproduce import PRESETS
 
 _SAC = GridRunSpec(agent="sac", k=5, epochs=40)
 _ORACLE = replace(_SAC, agent="oracle")
 _RAVL = replace(_SAC, agent="ravl", num_critics=3, eta=1.0)
 MAIN = (_SAC, _ORACLE, _RAVL)
+
+
+def _paper(agent: str, seed: int = 0) -> GridRunSpec:
+    """A run of `eor reproduce gridworld --preset paper` (k = 10, width 256, 150 epochs)."""
+    p = PRESETS["paper"]
+    spec = GridRunSpec(agent=agent, k=10, hidden=p["hidden"], epochs=p["epochs"], seed=seed,
+                       num_rollouts=p["num_rollouts"], updates_per_epoch=p["updates"])
+    return replace(spec, num_critics=p["ravl"][0], eta=p["ravl"][1]) if agent == "ravl" else spec
 
 
 def study_specs() -> list[tuple[str, GridRunSpec]]:
@@ -56,7 +67,13 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     out += [("entropy", replace(s, target_entropy=0.0)) for s in (_ORACLE, _RAVL)]
     out += [("factors", replace(_SAC, num_rollouts=5000)), ("factors", replace(_SAC, updates_per_epoch=250))]
     out += [("k10", replace(s, k=10, epochs=50, seed=seed)) for seed in (1, 2) for s in MAIN]
+    # The paper's own setting (`--preset paper`'s first run): ~25 CPU-s per epoch, about an hour.
+    out += [("paper", _paper("sac"))]
+    # Between N = 3 (collapses) and N = 10 (never learns): is there a RAVL that does both?
+    out += [("ravl-sweep", replace(_RAVL, num_critics=n, eta=eta, epochs=30))
+            for n, eta in ((5, 1.0), (5, 0.0), (7, 1.0), (7, 0.0), (3, 0.1), (10, 0.1))]
     out += [("factors", replace(_SAC, hidden=256, epochs=20))]  # ~4x the cost of a width-64 epoch
+    out += [("paper", _paper("oracle"))]
     return out
 
 
