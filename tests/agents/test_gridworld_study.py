@@ -13,6 +13,8 @@ import pytest
 from agents.gridworld import GridRunSpec
 from agents.gridworld_diagnostics import normalized_score
 from agents.gridworld_study import MAIN, claim_next, group_of, release, study_specs
+from agents.reproduce import build_specs
+from eor_envs.cli import build_parser
 from eor_envs.gridworld.core import GridWorldParams, optimal_actions, sample_starts
 from eor_envs.gridworld.values import undiscounted_return
 
@@ -21,11 +23,20 @@ def test_every_study_run_has_its_own_directory_and_group():
     specs = study_specs()
     names = [s.run_name for _, s in specs]
     assert len(names) == len(set(names))
-    assert {g for g, _ in specs} == {"main-k5", "goal-2,4", "k10", "ravl-sweep", "entropy", "factors"}
+    assert {g for g, _ in specs} == {"main-k5", "goal-2,4", "k10", "ravl-sweep", "entropy", "factors",
+                                       "paper"}
     for group, spec in specs:
         assert group_of(spec.run_name) == group
     assert all(group_of(replace(s, seed=0).run_name) == "main-k5" for s in MAIN)  # the demo's runs
     assert group_of("something_else") == "other"
+
+
+def test_the_paper_group_runs_are_runs_of_preset_paper():
+    argv = ["reproduce", "gridworld", "--preset", "paper"]
+    args = build_parser(argv).parse_args(argv)
+    preset = {s.run_name for s in build_specs(args)}
+    paper = [s.run_name for g, s in study_specs() if g == "paper"]
+    assert paper and set(paper) <= preset
 
 
 def _specs():
