@@ -15,7 +15,8 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
   goal-2,4    the same three agents at k = 5 with the goal (2, 4) well inside the reach box: can the
               bounded agents learn when rollouts see reward? 40 epochs, seed 0; also RAVL (N=10, eta=1)
               and N = 3 without the diversity term (eta = 0, i.e. SAC-N).
-  k10         the paper's stated k = 10 (width 64, not the paper's 256): the three agents, 50 epochs.
+  k10         the paper's stated k = 10 (width 64, not the paper's 256): the three agents, 50 epochs;
+              then SAC-N (N = 10, eta = 0) and RAVL (N = 5, eta = 1), seeds 1, 2, 0.
   ravl-sweep  RAVL at k = 5: N = 10 eta = 1 first, then N in {3, 10} x eta in {0, 10}, then N in {5, 7} x
               eta in {0, 1} and eta = 0.1 for N in {3, 10}; 30 epochs, seed 0.
   entropy     target entropy 0 (more exploration than -|A| = -2) for SAC-OraclePatch and RAVL (N=3, eta=1).
@@ -70,8 +71,15 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     # The paper's own setting (`--preset paper`'s first run): ~25 CPU-s per epoch, about an hour.
     out += [("paper", _paper("sac"))]
     # Between N = 3 (collapses) and N = 10 (never learns): is there a RAVL that does both?
-    out += [("ravl-sweep", replace(_RAVL, num_critics=n, eta=eta, epochs=30))
-            for n, eta in ((5, 1.0), (5, 0.0), (7, 1.0), (7, 0.0), (3, 0.1), (10, 0.1))]
+    mid = [("ravl-sweep", replace(_RAVL, num_critics=n, eta=eta, epochs=30))
+           for n, eta in ((5, 1.0), (5, 0.0), (7, 1.0), (7, 0.0), (3, 0.1), (10, 0.1))]
+    out += mid[:2]
+    # At k = 10 the goal is inside the reach and SAC collapsed in 2 of 3 seeds: the one setting here
+    # where a fix has something to fix and something to learn. A 10-critic ensemble without (SAC-N)
+    # and a 5-critic one with the diversity term.
+    out += [("k10", replace(_RAVL, k=10, epochs=50, num_critics=n, eta=eta, seed=seed))
+            for n, eta in ((10, 0.0), (5, 1.0)) for seed in (1, 2, 0)]
+    out += mid[2:]
     out += [("factors", replace(_SAC, hidden=256, epochs=20))]  # ~4x the cost of a width-64 epoch
     out += [("paper", _paper("oracle"))]
     return out
