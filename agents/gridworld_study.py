@@ -19,7 +19,8 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               then SAC-N (N = 10, eta = 0) and RAVL (N = 5, eta = 1), seeds 1, 2, 0.
   ravl-sweep  RAVL at k = 5: N = 10 eta = 1 first, then N in {3, 10} x eta in {0, 10}, then N in {5, 7} x
               eta in {0, 1} and eta = 0.1 for N in {3, 10}; 30 epochs, seed 0.
-  entropy     target entropy 0 (more exploration than -|A| = -2) for SAC-OraclePatch and RAVL (N=3, eta=1).
+  entropy     target entropy 0 (more exploration than -|A| = -2) for SAC-OraclePatch and RAVL (N=3, eta=1);
+              at k = 10 for SAC-OraclePatch and SAC-N (N = 10, eta = 0).
   factors     SAC at k = 5 with 5,000 rollouts, with 250 updates per epoch, with width 256 (20 epochs),
               and with bf16 autocast (against the demo's fp32 seed-0 run).
   paper       runs of `--preset paper` (k = 10, width 256, 150 epochs): SAC, then SAC-OraclePatch; seed 0.
@@ -77,8 +78,14 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     # At k = 10 the goal is inside the reach and SAC collapsed in 2 of 3 seeds: the one setting here
     # where a fix has something to fix and something to learn. A 10-critic ensemble without (SAC-N)
     # and a 5-critic one with the diversity term.
-    out += [("k10", replace(_RAVL, k=10, epochs=50, num_critics=n, eta=eta, seed=seed))
-            for n, eta in ((10, 0.0), (5, 1.0)) for seed in (1, 2, 0)]
+    k10 = replace(_RAVL, k=10, epochs=50)
+    out += [("k10", replace(k10, num_critics=10, eta=0.0, seed=seed)) for seed in (1, 2, 0)]
+    # Every bounded agent at k = 10 stopped exploring (alpha -> 1e-3, policy parked at mu0) before it
+    # found the goal: with target entropy 0, do the oracle fix and the 10-critic min learn?
+    out += [("entropy", replace(_ORACLE, k=10, epochs=50, target_entropy=0.0))]
+    out += [("k10", replace(k10, num_critics=5, seed=1))]
+    out += [("entropy", replace(k10, num_critics=10, eta=0.0, target_entropy=0.0))]
+    out += [("k10", replace(k10, num_critics=5, seed=seed)) for seed in (2, 0)]
     out += mid[2:]
     out += [("factors", replace(_SAC, hidden=256, epochs=20))]  # ~4x the cost of a width-64 epoch
     out += [("paper", _paper("oracle"))]
