@@ -69,7 +69,7 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     out += [("entropy", replace(s, target_entropy=0.0)) for s in (_ORACLE, _RAVL)]
     out += [("factors", replace(_SAC, num_rollouts=5000)), ("factors", replace(_SAC, updates_per_epoch=250))]
     out += [("k10", replace(s, k=10, epochs=50, seed=seed)) for seed in (1, 2) for s in MAIN]
-    # The paper's own setting (`--preset paper`'s first run): ~25 CPU-s per epoch, about an hour.
+    # The paper's own setting (`--preset paper`'s first run): ~30 CPU-s per epoch, ~75 CPU-min.
     out += [("paper", _paper("sac"))]
     # Between N = 3 (collapses) and N = 10 (never learns): is there a RAVL that does both?
     mid = [("ravl-sweep", replace(_RAVL, num_critics=n, eta=eta, epochs=30))
@@ -80,7 +80,7 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     # and a 5-critic one with the diversity term.
     k10 = replace(_RAVL, k=10, epochs=50)
     out += [("k10", replace(k10, num_critics=10, eta=0.0, seed=seed)) for seed in (1, 2, 0)]
-    # Every bounded agent at k = 10 stopped exploring (alpha -> 1e-3, policy parked at mu0) before it
+    # Every bounded agent at k = 10 stopped exploring (alpha -> 1e-4..1e-5, policy parked at mu0) before it
     # found the goal: with target entropy 0, do the oracle fix and the 10-critic min learn?
     out += [("entropy", replace(_ORACLE, k=10, epochs=50, target_entropy=0.0))]
     out += [("k10", replace(k10, num_critics=5, seed=1))]
