@@ -35,7 +35,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from .gridworld import GridRunSpec, run_gridworld
-from .reproduce import PRESETS
+from .reproduce import preset_spec
 
 _SAC = GridRunSpec(agent="sac", k=5, epochs=40)
 _ORACLE = replace(_SAC, agent="oracle")
@@ -44,11 +44,8 @@ MAIN = (_SAC, _ORACLE, _RAVL)
 
 
 def _paper(agent: str, seed: int = 0) -> GridRunSpec:
-    """A run of `eor reproduce gridworld --preset paper` (k = 10, width 256, 150 epochs)."""
-    p = PRESETS["paper"]
-    spec = GridRunSpec(agent=agent, k=10, hidden=p["hidden"], epochs=p["epochs"], seed=seed,
-                       num_rollouts=p["num_rollouts"], updates_per_epoch=p["updates"])
-    return replace(spec, num_critics=p["ravl"][0], eta=p["ravl"][1]) if agent == "ravl" else spec
+    """A run of `eor reproduce gridworld --preset paper` at k = 10."""
+    return preset_spec("paper", agent, k=10, seed=seed)
 
 
 def study_specs() -> list[tuple[str, GridRunSpec]]:

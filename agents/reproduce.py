@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import multiprocessing as mp
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -34,22 +33,25 @@ PRESETS: dict[str, dict] = {
 }
 
 
+def preset_spec(preset: str, agent: str, k: int, seed: int = 0, **overrides) -> GridRunSpec:
+    """One run of a preset; `overrides` (GridRunSpec fields, None = the preset's value) replace its numbers."""
+    p = PRESETS[preset]
+    fields = {"agent": agent, "k": k, "seed": seed, "hidden": p["hidden"], "epochs": p["epochs"],
+              "num_rollouts": p["num_rollouts"], "updates_per_epoch": p["updates"]}
+    if agent == "ravl":
+        fields.update(num_critics=p["ravl"][0], eta=p["ravl"][1])
+    fields.update({name: v for name, v in overrides.items() if v is not None})
+    return GridRunSpec(**fields)
+
+
 def build_specs(args) -> list[GridRunSpec]:
     p = PRESETS[args.preset]
-    epochs = args.epochs or p["epochs"]
-    seeds = args.seeds or p["seeds"]
-    n_ravl, eta_ravl = args.ravl_critics or p["ravl"][0], p["ravl"][1] if args.ravl_eta is None else args.ravl_eta
-    specs = []
-    for k in (args.k,) if args.k else p["ks"]:
-        base = GridRunSpec(k=k, hidden=args.hidden or p["hidden"], epochs=epochs,
-                           num_rollouts=args.rollouts or p["num_rollouts"],
-                           updates_per_epoch=args.updates or p["updates"])
-        for agent in args.agents.split(","):
-            spec = replace(base, agent=agent)
-            if agent == "ravl":
-                spec = replace(spec, num_critics=n_ravl, eta=eta_ravl)
-            specs += [replace(spec, seed=s) for s in range(seeds)]
-    return specs
+    common = {"hidden": args.hidden or None, "epochs": args.epochs or None, "num_rollouts": args.rollouts or None,
+              "updates_per_epoch": args.updates or None}
+    ravl = {"num_critics": args.ravl_critics or None, "eta": args.ravl_eta}
+    return [preset_spec(args.preset, agent, k, seed, **common, **(ravl if agent == "ravl" else {}))
+            for k in ((args.k,) if args.k else p["ks"]) for agent in args.agents.split(",")
+            for seed in range(args.seeds or p["seeds"])]
 
 
 def _cost(spec: GridRunSpec) -> float:
