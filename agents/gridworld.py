@@ -47,6 +47,7 @@ class GridRunSpec:
     epochs: int = 40
     seed: int = 0
     target_entropy: float | None = None
+    alpha: float | None = None  # None: auto-tuned from 1.0 to the target entropy; a number: fixed alpha
     lr: float = 3e-4
     batch_size: int = 256
     patch_every: int = 0
@@ -60,6 +61,8 @@ class GridRunSpec:
             raise ValueError(f"agent must be one of {AGENTS}, got {self.agent!r}")
         if self.agent == "ravl" and self.num_critics < 2:
             raise ValueError("ravl needs num_critics >= 2")
+        if self.alpha is not None and not self.alpha > 0:
+            raise ValueError(f"alpha must be > 0 (or None for auto-tuning), got {self.alpha}")
 
     @property
     def env_id(self) -> str:
@@ -71,6 +74,8 @@ class GridRunSpec:
                f"_G{self.updates_per_epoch}_s{self.seed}"
         if self.target_entropy is not None:
             name += f"_te{self.target_entropy:g}"
+        if self.alpha is not None:
+            name += f"_a{self.alpha:g}"
         if self.goal != (4.0, 8.0):
             name += f"_g{self.goal[0]:g},{self.goal[1]:g}"
         if self.bf16:
@@ -93,6 +98,7 @@ def make_env(spec: GridRunSpec):
 def sac_config_for(spec: GridRunSpec, device: str = "cpu", autocast_bf16: bool = False) -> SACConfig:
     return SACConfig(obs_dim=2, act_dim=2, num_critics=spec.num_critics, eta=spec.eta, hidden=spec.hidden,
                      layers=spec.layers, lr=spec.lr, batch_size=spec.batch_size, target_entropy=spec.target_entropy,
+                     init_alpha=1.0 if spec.alpha is None else spec.alpha, auto_alpha=spec.alpha is None,
                      device=device, autocast_bf16=autocast_bf16)
 
 

@@ -23,6 +23,8 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               at k = 10 for SAC-OraclePatch and SAC-N (N = 10, eta = 0).
   factors     SAC at k = 5 with 5,000 rollouts, with 250 updates per epoch, with width 256 (20 epochs),
               and with bf16 autocast (against the demo's fp32 seed-0 run).
+  alpha       alpha fixed at 0.1 instead of auto-tuned (`fixed_alpha_specs`): SAC-OraclePatch, SAC-N (N = 10)
+              and RAVL (N = 10, eta = 1) at k = 10 (50 epochs) and k = 5 (30-40 epochs), then SAC; seed 0.
   paper       runs of `--preset paper` (k = 10, width 256, 150 epochs): SAC, then SAC-OraclePatch; seed 0.
 """
 
@@ -46,6 +48,23 @@ MAIN = (_SAC, _ORACLE, _RAVL)
 def _paper(agent: str, seed: int = 0) -> GridRunSpec:
     """A run of `eor reproduce gridworld --preset paper` at k = 10."""
     return preset_spec("paper", agent, k=10, seed=seed)
+
+
+def fixed_alpha_specs(alpha: float = 0.1) -> list[tuple[str, GridRunSpec]]:
+    """Every bounded agent stopped exploring as auto-tuned alpha fell to 1e-4 (target entropy 0 did not stop
+    the fall): with alpha held at 0.1 the entropy bonus (<= 0.1 log 4 per step) keeps rollouts spreading
+    while a reward of up to 1 at the goal still dominates it. Soft values are then bounded by
+    100 (1 + 0.1 log 4) = 113.9, not 100. First the bounded agents (can they learn now?), then SAC."""
+    k10 = replace(_RAVL, k=10, epochs=50, alpha=alpha)
+    return [("alpha", s) for s in (
+        replace(_ORACLE, k=10, epochs=50, alpha=alpha),
+        replace(_RAVL, num_critics=10, epochs=30, alpha=alpha),
+        replace(k10, num_critics=10, eta=0.0),
+        replace(_ORACLE, alpha=alpha),
+        replace(_SAC, alpha=alpha),
+        replace(k10, num_critics=10),
+        replace(_SAC, k=10, epochs=50, alpha=alpha),
+    )]
 
 
 def study_specs() -> list[tuple[str, GridRunSpec]]:
@@ -82,6 +101,7 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     out += [("entropy", replace(_ORACLE, k=10, epochs=50, target_entropy=0.0))]
     out += [("k10", replace(k10, num_critics=5, seed=1))]
     out += [("entropy", replace(k10, num_critics=10, eta=0.0, target_entropy=0.0))]
+    out += fixed_alpha_specs()
     out += [("k10", replace(k10, num_critics=5, seed=seed)) for seed in (2, 0)]
     out += mid[2:]
     out += [("factors", replace(_SAC, hidden=256, epochs=20))]  # ~4x the cost of a width-64 epoch

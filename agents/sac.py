@@ -15,7 +15,8 @@ carries `patch_mask` (bool [B]) and `patch_value` (float [B]) uses
 Diversity term (An et al. 2021), at the buffer actions a:
     ES = 1/(N-1) E_{(s,a)} [ sum_{i != j} cos(grad_a Q_i(s,a), grad_a Q_j(s,a)) ]
 added to the critic loss with weight eta. Actor: maximise min_j Q_j(s, a~pi) - alpha log pi.
-Alpha is tuned to the target entropy (-act_dim by default). Defaults follow the paper's table 6.
+Alpha is tuned to the target entropy (-act_dim by default), or fixed (`auto_alpha=False`).
+Defaults follow the paper's table 6.
 """
 
 from __future__ import annotations
@@ -45,6 +46,7 @@ class SACConfig:
     target_entropy: float | None = None  # None -> -act_dim
     device: str = "cpu"
     init_alpha: float = 1.0
+    auto_alpha: bool = True  # False: alpha stays at init_alpha (a fixed temperature, as in the first SAC)
     max_action: float = 1.0
     autocast_bf16: bool = False  # bf16 autocast of the forward passes (CPU or CUDA)
 
@@ -57,6 +59,8 @@ class SACConfig:
             raise ValueError(f"eta must be >= 0, got {self.eta}")
         if self.eta > 0 and self.num_critics < 2:
             raise ValueError("the diversity term (eta > 0) needs num_critics >= 2")
+        if not self.init_alpha > 0:
+            raise ValueError(f"init_alpha must be > 0, got {self.init_alpha}")
         if not 0 <= self.gamma < 1 or not 0 < self.tau <= 1 or self.lr <= 0 or self.batch_size < 1:
             raise ValueError(f"invalid SACConfig: {self}")
 
@@ -150,12 +154,13 @@ class SAC:
         self.actor_opt.step()
         self.critic.requires_grad_(True)
 
-        # Temperature: drive the policy entropy towards the target.
+        # Temperature: drive the policy entropy towards the target (the loss is logged when alpha is fixed).
         logp_d = logp.detach().float()
         alpha_loss = -(self.log_alpha * (logp_d + c.entropy_target)).mean()
-        self.alpha_opt.zero_grad(set_to_none=True)
-        alpha_loss.backward()
-        self.alpha_opt.step()
+        if c.auto_alpha:
+            self.alpha_opt.zero_grad(set_to_none=True)
+            alpha_loss.backward()
+            self.alpha_opt.step()
 
         with torch.no_grad():
             torch._foreach_lerp_(self._target_params, self._critic_params, c.tau)

@@ -24,7 +24,7 @@ def test_every_study_run_has_its_own_directory_and_group():
     names = [s.run_name for _, s in specs]
     assert len(names) == len(set(names))
     assert {g for g, _ in specs} == {"main-k5", "goal-2,4", "k10", "ravl-sweep", "entropy", "factors",
-                                       "paper"}
+                                       "alpha", "paper"}
     for group, spec in specs:
         assert group_of(spec.run_name) == group
     assert all(group_of(replace(s, seed=0).run_name) == "main-k5" for s in MAIN)  # the demo's runs
@@ -37,6 +37,18 @@ def test_the_paper_group_runs_are_runs_of_preset_paper():
     preset = {s.run_name for s in build_specs(args)}
     paper = [s.run_name for g, s in study_specs() if g == "paper"]
     assert paper and set(paper) <= preset
+
+
+def test_fixed_alpha_runs_are_named_and_configured_apart():
+    from agents.gridworld import sac_config_for
+
+    spec = GridRunSpec(alpha=0.1)
+    assert spec.run_name.endswith("_a0.1") and spec.run_name != GridRunSpec().run_name
+    cfg = sac_config_for(spec)
+    assert not cfg.auto_alpha and cfg.init_alpha == pytest.approx(0.1)
+    assert sac_config_for(GridRunSpec()).auto_alpha
+    with pytest.raises(ValueError, match="alpha"):
+        GridRunSpec(alpha=0.0)
 
 
 def _specs():

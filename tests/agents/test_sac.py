@@ -44,6 +44,17 @@ def test_config_validation():
     assert dataclasses.is_dataclass(SACConfig) and SACConfig.__dataclass_params__.frozen
 
 
+def test_fixed_alpha_stays_fixed_and_auto_alpha_moves():
+    fixed = SAC(_cfg(init_alpha=0.1, auto_alpha=False), seed=0)
+    auto = SAC(_cfg(init_alpha=0.1), seed=0)
+    for i in range(5):
+        mf, ma = fixed.update(_batch(seed=i)), auto.update(_batch(seed=i))
+    assert mf["alpha"] == pytest.approx(0.1, rel=1e-6)
+    assert ma["alpha"] != pytest.approx(0.1, rel=1e-4)
+    with pytest.raises(ValueError, match="init_alpha"):
+        _cfg(init_alpha=0.0)
+
+
 def test_target_is_min_over_ensemble_minus_entropy():
     agent = SAC(_cfg(num_critics=4), seed=1)
     batch = _batch()
