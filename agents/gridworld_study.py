@@ -101,11 +101,12 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     out += [("entropy", replace(_ORACLE, k=10, epochs=50, target_entropy=0.0))]
     out += [("k10", replace(k10, num_critics=5, seed=1))]
     out += [("entropy", replace(k10, num_critics=10, eta=0.0, target_entropy=0.0))]
+    # SAC learned at the paper's width 256 where it mostly failed at width 64: the paper's fix there next.
+    out += [("paper", _paper("oracle"))]
     out += fixed_alpha_specs()
     out += [("k10", replace(k10, num_critics=5, seed=seed)) for seed in (2, 0)]
     out += mid[2:]
     out += [("factors", replace(_SAC, hidden=256, epochs=20))]  # ~4x the cost of a width-64 epoch
-    out += [("paper", _paper("oracle"))]
     return out
 
 
