@@ -7,7 +7,8 @@ diversity term; FlopCounterMode cannot follow `autograd.grad(create_graph=True)`
 both agree, 1.259 GFLOP, on the update without the diversity term).
 `python -m agents.benchmark` prints the table for N = 2, 10, 50 with and without the diversity term
 (3 x 256, batch 256, as CORL's EDAC); tests/benchmarks/test_agent_updates.py times
-the same updates with pytest-benchmark.
+the same updates with pytest-benchmark. The target is stated against the burst peak; the sustained
+matmul rate over the same seconds is printed beside it, since a shared VM rarely keeps its burst up.
 """
 
 from __future__ import annotations
@@ -56,6 +57,21 @@ def matmul_peak_gflops(n: int = 1024, repeats: int = 5, device: str = "cpu") -> 
     return 2 * n**3 / best / 1e9
 
 
+def matmul_sustained_gflops(n: int = 1024, seconds: float = 2.0, device: str = "cpu") -> float:
+    """fp32 GFLOP/s of back-to-back n x n matmuls for `seconds`: what the machine keeps up over as long as an
+    update timing runs. On a shared VM it can be well below the best-of-`repeats` burst of
+    `matmul_peak_gflops` (measured here: 95 vs 104 quiet, 63 vs 107 with other processes running)."""
+    a, b = torch.randn(n, n, device=device), torch.randn(n, n, device=device)
+    torch.mm(a, b)
+    count, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        torch.mm(a, b)
+        count += 1
+    if device != "cpu":
+        torch.cuda.synchronize()
+    return 2 * n**3 * count / (time.perf_counter() - t0) / 1e9
+
+
 def updates_per_second(agent: SAC, batch, seconds: float = 2.0) -> float:
     agent.update(batch)
     n, t0 = 0, time.perf_counter()
@@ -77,15 +93,17 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     torch.set_num_threads(args.threads)
     peak = matmul_peak_gflops(device=args.device)
-    print(f"fp32 matmul peak (1024^3, {args.threads} thread(s), {args.device}): {peak:.1f} GFLOP/s")
-    print("| N | eta | updates/s | GFLOP/update | GFLOP/s | % of peak |\n|---|---|---|---|---|---|")
+    sustained = matmul_sustained_gflops(seconds=args.seconds, device=args.device)
+    print(f"fp32 matmul (1024^3, {args.threads} thread(s), {args.device}): peak (best of 5) {peak:.1f} GFLOP/s, "
+          f"sustained over {args.seconds:g} s {sustained:.1f} GFLOP/s")
+    print("| N | eta | updates/s | GFLOP/update | GFLOP/s | % of peak | % of sustained |\n" + "|---" * 7 + "|")
     for n in args.critics:
         for eta in (0.0, 1.0):
             agent, batch = make_agent_and_batch(n, eta, device=args.device, bf16=args.bf16)
             flops = update_flops(agent, batch)
             ups = updates_per_second(agent, batch, args.seconds)
             print(f"| {n} | {eta:g} | {ups:.1f} | {flops / 1e9:.3f} | {ups * flops / 1e9:.1f} | "
-                  f"{100 * ups * flops / 1e9 / peak:.0f} % |", flush=True)
+                  f"{100 * ups * flops / 1e9 / peak:.0f} % | {100 * ups * flops / 1e9 / sustained:.0f} % |", flush=True)
     return 0
 
 

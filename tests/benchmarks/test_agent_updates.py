@@ -1,6 +1,7 @@
 """pytest-benchmark: one full SAC/EDAC update (critic + actor + alpha), N = 2, 10, 50 critics of
 3 x 256, batch 256, with and without the diversity term. The achieved GFLOP/s (matmul FLOPs counted
-by torch's FlopCounterMode) and the fp32 matmul peak of the same process are stored in extra_info.
+by torch's profiler), the fp32 matmul peak (burst) and the sustained matmul rate measured right after
+the case, in the same process, are stored in extra_info.
 Under `--benchmark-disable` each case runs one update, so `make test` stays cheap."""
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ import math
 import pytest
 import torch
 
-from agents.benchmark import make_agent_and_batch, matmul_peak_gflops, update_flops
+from agents.benchmark import make_agent_and_batch, matmul_peak_gflops, matmul_sustained_gflops, update_flops
 
 
 @pytest.fixture(scope="module")
@@ -30,5 +31,7 @@ def test_full_update_speed(benchmark, num_critics, eta, peak):
         flops = update_flops(agent, batch)
         assert flops > 0 and peak > 0
         gflops = flops / stats.stats.median / 1e9
+        sustained = matmul_sustained_gflops(n=512, seconds=1.0)  # right after this case's rounds
         benchmark.extra_info.update({"gflop_per_update": flops / 1e9, "gflops": gflops, "peak_gflops": peak,
-                                     "fraction_of_peak": gflops / peak})
+                                     "fraction_of_peak": gflops / peak, "sustained_gflops": sustained,
+                                     "fraction_of_sustained": gflops / sustained})
