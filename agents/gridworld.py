@@ -48,6 +48,7 @@ class GridRunSpec:
     seed: int = 0
     target_entropy: float | None = None
     alpha: float | None = None  # None: auto-tuned from 1.0 to the target entropy; a number: fixed alpha
+    soft_patch: bool = False  # oracle only: patch the soft (entropy-augmented) value, see agents.oracle_patch
     lr: float = 3e-4
     batch_size: int = 256
     patch_every: int = 0
@@ -61,6 +62,8 @@ class GridRunSpec:
             raise ValueError(f"agent must be one of {AGENTS}, got {self.agent!r}")
         if self.agent == "ravl" and self.num_critics < 2:
             raise ValueError("ravl needs num_critics >= 2")
+        if self.soft_patch and self.agent != "oracle":
+            raise ValueError("soft_patch applies to the oracle agent only")
         if self.alpha is not None and not self.alpha > 0:
             raise ValueError(f"alpha must be > 0 (or None for auto-tuning), got {self.alpha}")
 
@@ -76,6 +79,8 @@ class GridRunSpec:
             name += f"_te{self.target_entropy:g}"
         if self.alpha is not None:
             name += f"_a{self.alpha:g}"
+        if self.soft_patch:
+            name += "_psoft"
         if self.goal != (4.0, 8.0):
             name += f"_g{self.goal[0]:g},{self.goal[1]:g}"
         if self.bf16:
@@ -114,7 +119,7 @@ def run_gridworld(spec: GridRunSpec, out_dir: str | Path, device: str = "cpu", r
     env = make_env(spec)
     params = GridWorldParams(goal=spec.goal)
     agent = SAC(sac_config_for(spec, device, autocast_bf16 or spec.bf16), seed=spec.seed)
-    hook = OraclePatch(params, spec.k) if spec.agent == "oracle" else None
+    hook = OraclePatch(params, spec.k, soft=spec.soft_patch) if spec.agent == "oracle" else None
     cfg = MBPOConfig(epochs=spec.epochs, num_rollouts=spec.num_rollouts, updates_per_epoch=spec.updates_per_epoch,
                      buffer_retain_epochs=spec.buffer_retain_epochs, patch_every=spec.patch_every,
                      checkpoint_every=spec.checkpoint_every)

@@ -23,8 +23,9 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               at k = 10 for SAC-OraclePatch and SAC-N (N = 10, eta = 0).
   factors     SAC at k = 5 with 5,000 rollouts, with 250 updates per epoch, with width 256 (20 epochs),
               and with bf16 autocast (against the demo's fp32 seed-0 run).
-  alpha       alpha fixed at 0.1 instead of auto-tuned (`fixed_alpha_specs`): SAC-OraclePatch, SAC-N (N = 10)
-              and RAVL (N = 10, eta = 1) at k = 10 (50 epochs) and k = 5 (30-40 epochs), then SAC; seed 0.
+  alpha       alpha fixed at 0.1 instead of auto-tuned (`fixed_alpha_specs`): SAC-OraclePatch (plain and
+              soft patch), SAC-N (N = 10) and RAVL (N = 10, eta = 1) at k = 10 (50 epochs) and k = 5
+              (30-40 epochs), then SAC; SAC-OraclePatch with the soft patch and auto alpha; seed 0.
   paper       runs of `--preset paper` (k = 10, width 256, 150 epochs): SAC, then SAC-OraclePatch; seed 0.
 """
 
@@ -56,11 +57,16 @@ def fixed_alpha_specs(alpha: float = 0.1) -> list[tuple[str, GridRunSpec]]:
     while a reward of up to 1 at the goal still dominates it. Soft values are then bounded by
     100 (1 + 0.1 log 4) = 113.9, not 100. First the bounded agents (can they learn now?), then SAC."""
     k10 = replace(_RAVL, k=10, epochs=50, alpha=alpha)
+    oracle10 = replace(_ORACLE, k=10, epochs=50)
     return [("alpha", s) for s in (
-        replace(_ORACLE, k=10, epochs=50, alpha=alpha),
+        replace(oracle10, alpha=alpha),
+        # The plain patch (~0 at the overshooting policy's edge states) sat ~13 below the soft values
+        # (~13 = 0.1 x entropy 1.3 / (1 - gamma)) around it: patch the soft value; and with auto alpha too.
+        replace(oracle10, alpha=alpha, soft_patch=True),
+        replace(oracle10, soft_patch=True),
         replace(_RAVL, num_critics=10, epochs=30, alpha=alpha),
         replace(k10, num_critics=10, eta=0.0),
-        replace(_ORACLE, alpha=alpha),
+        replace(_ORACLE, alpha=alpha, soft_patch=True),
         replace(_SAC, alpha=alpha),
         replace(k10, num_critics=10),
         replace(_SAC, k=10, epochs=50, alpha=alpha),

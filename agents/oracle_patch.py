@@ -9,8 +9,12 @@ that of a policy at most `patch_every` (else `updates_per_epoch`) updates old.
 
 What is patched in: V^pi(s') of the stochastic policy, one Monte Carlo rollout per state
 (`samples`), truncated after T steps with T chosen so that the tail gamma^T/(1-gamma) <= tail_tol
-(`eor_envs.gridworld.values.policy_value`). It is the plain (not entropy-augmented) value; the
-entropy bonus is small once alpha has been tuned down. Only transitions whose next state is
+(`eor_envs.gridworld.values.policy_value`). By default it is the plain (not entropy-augmented)
+value, which the issue specifies and which is close to SAC's soft value once alpha has been tuned
+down. `soft=True` patches the soft value sum_t gamma^t (r_t - alpha log pi(a_t|s_t)) with the
+agent's alpha at the refresh, the quantity the critic estimates: needed when alpha stays large
+(a fixed alpha of 0.1 adds up to 0.1 log 4 / (1 - gamma) = 13.9 to every soft value, so a plain patch
+would make edge-of-reach states look that much worse than the rest). Only transitions whose next state is
 edge-of-reach (exact, `eor_envs.gridworld.core.edge_of_reach`, for the env's k and start box)
 and not terminal are patched; all others keep SAC's own target.
 """
@@ -28,10 +32,12 @@ class OraclePatch:
 
     fields = {"patch_mask": ((), bool), "patch_value": ((), np.float32)}
 
-    def __init__(self, params: GridWorldParams, rollout_length: int, tail_tol: float = 0.5, samples: int = 1):
+    def __init__(self, params: GridWorldParams, rollout_length: int, tail_tol: float = 0.5, samples: int = 1,
+                 soft: bool = False):
         if rollout_length < 1 or tail_tol <= 0 or samples < 1:
             raise ValueError(f"invalid OraclePatch: k={rollout_length}, tail_tol={tail_tol}, samples={samples}")
         self.params, self.k, self.tail_tol, self.samples = params, int(rollout_length), tail_tol, int(samples)
+        self.soft = bool(soft)
         self.total_patched = 0  # over all refreshes (for the share patched over training)
         self.total_seen = 0
 
@@ -45,8 +51,13 @@ class OraclePatch:
         arrays["patch_mask"][:] = mask
         arrays["patch_value"][:] = 0.0
         if mask.any():
+            alpha = float(agent.alpha) if self.soft else 0.0
+
             def policy(s):
-                return agent.act(s, deterministic=False)
+                if not self.soft:
+                    return agent.act(s, deterministic=False)
+                a, logp = agent.sample_with_log_prob(s)
+                return a, -alpha * logp
             values = policy_value(policy, arrays["next_obs"][mask].astype(np.float64), self.params,
                                   tail_tol=self.tail_tol, samples=self.samples)
             arrays["patch_value"][mask] = values.astype(np.float32)

@@ -186,6 +186,13 @@ class SAC:
         return a[0] if single else a
 
     @torch.no_grad()
+    def sample_with_log_prob(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(actions [n, act_dim] ~ pi(.|s), log pi(a|s) [n]) for observations [n, obs_dim]."""
+        o = torch.as_tensor(np.asarray(obs, dtype=np.float32), device=self.device)
+        a, logp = self.actor(o, generator=self.generator)
+        return a.float().cpu().numpy(), logp.float().cpu().numpy()
+
+    @torch.no_grad()
     def q_values(self, obs: np.ndarray, act: np.ndarray) -> np.ndarray:
         """All critics' estimates [N, n] at (obs, act) (diagnostics)."""
         o = torch.as_tensor(np.asarray(obs, dtype=np.float32), device=self.device)

@@ -15,7 +15,8 @@ import numpy as np
 
 from .core import DEFAULT_PARAMS, GridWorldParams, optimal_actions, reward, sample_starts, step, validate_states
 
-Policy = Callable[[np.ndarray], np.ndarray]  # obs [n, 2] -> actions [n, 2]
+# obs [n, 2] -> actions [n, 2], or (actions [n, 2], bonus [n]) for a soft value (see policy_value)
+Policy = Callable[[np.ndarray], "np.ndarray | tuple[np.ndarray, np.ndarray]"]
 
 
 def horizon_for_tolerance(gamma: float, tail_tol: float) -> int:
@@ -32,6 +33,9 @@ def policy_value(policy: Policy, states, params: GridWorldParams = DEFAULT_PARAM
     `samples` independent rollouts per state are averaged (use 1 for a deterministic policy).
     The truncation error is below `tail_tol`; the Monte Carlo error of a stochastic policy is the
     caller's to control with `samples`.
+    A policy that returns (actions, bonus) has each step's bonus added to that step's reward: with
+    bonus = -alpha log pi(a|s) this is SAC's soft (entropy-augmented) value, the quantity its critic
+    estimates. The tail bound then assumes |reward + bonus| <= 1 per step.
     """
     gamma = params.gamma if gamma is None else gamma
     s = np.repeat(validate_states(states), samples, axis=0)
@@ -40,7 +44,11 @@ def policy_value(policy: Policy, states, params: GridWorldParams = DEFAULT_PARAM
     discount = 1.0
     for _ in range(horizon):
         total += discount * reward(s, params)
-        s = step(s, np.asarray(policy(s), dtype=np.float64), params)
+        out = policy(s)
+        if isinstance(out, tuple):
+            out, bonus = out
+            total += discount * np.asarray(bonus, dtype=np.float64)
+        s = step(s, np.asarray(out, dtype=np.float64), params)
         discount *= gamma
     return total.reshape(-1, samples).mean(axis=1)
 

@@ -49,6 +49,10 @@ def test_fixed_alpha_runs_are_named_and_configured_apart():
     assert sac_config_for(GridRunSpec()).auto_alpha
     with pytest.raises(ValueError, match="alpha"):
         GridRunSpec(alpha=0.0)
+    soft = GridRunSpec(agent="oracle", alpha=0.1, soft_patch=True)
+    assert soft.run_name.endswith("_a0.1_psoft")
+    with pytest.raises(ValueError, match="soft_patch"):
+        GridRunSpec(agent="sac", soft_patch=True)
 
 
 def _specs():

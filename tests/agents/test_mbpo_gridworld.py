@@ -80,6 +80,28 @@ def test_oracle_patch_patches_exactly_edge_of_reach_next_states():
     assert stats["patched_states"] == expected.sum()
 
 
+class _ZeroPolicyWithEntropy(_ZeroPolicyAgent):
+    """Stands still with a constant log-density: the soft value adds -alpha * logp to every step's reward."""
+
+    alpha, logp = 0.1, -1.5
+
+    def sample_with_log_prob(self, obs):
+        return np.zeros((len(obs), 2), np.float32), np.full(len(obs), self.logp, np.float32)
+
+
+def test_soft_oracle_patch_adds_the_entropy_bonus_of_every_step():
+    nxt = np.array([[6.5, 0.0], [0.0, -6.8], [6.9, 6.9]], np.float32)  # all in the k = 5 edge band
+    def arrays():
+        return {"next_obs": nxt, "done": np.zeros(3, np.float32), "patch_mask": np.zeros(3, bool),
+                "patch_value": np.zeros(3, np.float32)}
+    plain, soft = arrays(), arrays()
+    OraclePatch(DEFAULT_PARAMS, rollout_length=5, tail_tol=1e-4).refresh(plain, _ZeroPolicyWithEntropy())
+    OraclePatch(DEFAULT_PARAMS, rollout_length=5, tail_tol=1e-4, soft=True).refresh(soft, _ZeroPolicyWithEntropy())
+    assert plain["patch_mask"].all() and soft["patch_mask"].all()
+    bonus = -_ZeroPolicyWithEntropy.alpha * _ZeroPolicyWithEntropy.logp / (1 - 0.99)  # 15
+    np.testing.assert_allclose(soft["patch_value"] - plain["patch_value"], bonus, atol=1e-3)
+
+
 def test_oracle_patch_in_the_loop_marks_buffer_edge_transitions():
     hook = OraclePatch(DEFAULT_PARAMS, rollout_length=5, tail_tol=1.0)
     tr = _trainer(k=5, n=256, updates=2, hook=hook)

@@ -33,6 +33,8 @@ def test_update_returns_finite_metrics_and_act_shapes(n, eta):
     assert agent.act(np.zeros(2)).shape == (2,)
     assert np.abs(agent.act(np.zeros((100, 2)), deterministic=False)).max() <= 1.0
     assert agent.q_values(np.zeros((3, 2)), np.zeros((3, 2))).shape == (n, 3)
+    a, logp = agent.sample_with_log_prob(np.zeros((5, 2)))
+    assert a.shape == (5, 2) and logp.shape == (5,) and np.isfinite(logp).all()
 
 
 def test_config_validation():

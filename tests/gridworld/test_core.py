@@ -97,6 +97,13 @@ def test_monte_carlo_values_match_closed_form():
     np.testing.assert_allclose(q, 1.0 + 0.99 * (np.exp(-0.5) + 0.99 * 100.0), atol=1e-4)
 
 
+def test_a_policy_bonus_is_added_to_every_steps_reward():
+    """(actions, bonus) policies give the soft value: standing still with bonus b, V = (R + b) / (1 - gamma)."""
+    s = np.array([[4.0, 8.0], [0.0, 0.0]])
+    v = values.policy_value(lambda obs: (np.zeros_like(obs), np.full(len(obs), 0.2)), s, tail_tol=1e-5)
+    np.testing.assert_allclose(v, (core.reward(s) + 0.2) / (1 - 0.99), atol=1e-4)
+
+
 def test_stochastic_policy_value_averages_samples():
     """A policy that stays with prob. 1/2 and otherwise jumps away forever: V = R(g)/(1 - gamma/2) exactly
     when jumping away lands where reward is ~0 (far from g)."""
