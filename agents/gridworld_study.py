@@ -16,7 +16,7 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               bounded agents learn when rollouts see reward? 40 epochs, seed 0; also RAVL (N=10, eta=1)
               and N = 3 without the diversity term (eta = 0, i.e. SAC-N).
   k10         the paper's stated k = 10 (width 64, not the paper's 256): the three agents, 50 epochs;
-              then SAC-N (N = 10, eta = 0) and RAVL (N = 5, eta = 1), seeds 1, 2, 0.
+              then SAC-N (N = 10, eta = 0) and RAVL (N = 5, eta = 1), seeds 1, 2, 0; RAVL (N = 10, eta = 1).
   ravl-sweep  RAVL at k = 5: N = 10 eta = 1 first, then N in {3, 10} x eta in {0, 10}, then N in {5, 7} x
               eta in {0, 1} and eta = 0.1 for N in {3, 10}; 30 epochs, seed 0.
   entropy     target entropy 0 (more exploration than -|A| = -2) for SAC-OraclePatch and RAVL (N=3, eta=1);
@@ -109,7 +109,11 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     out += [("entropy", replace(k10, num_critics=10, eta=0.0, target_entropy=0.0))]
     # SAC learned at the paper's width 256 where it mostly failed at width 64: the paper's fix there next.
     out += [("paper", _paper("oracle"))]
-    out += fixed_alpha_specs()
+    alpha = fixed_alpha_specs()
+    out += alpha[:3]  # SAC-OraclePatch with alpha 0.1 (plain and soft patch), and the soft patch alone
+    # The paper preset's RAVL ensemble (N = 10, eta = 1) at k = 10, width 64: never run at auto alpha.
+    out += [("k10", replace(k10, num_critics=10))]
+    out += alpha[3:]
     out += [("k10", replace(k10, num_critics=5, seed=seed)) for seed in (2, 0)]
     out += mid[2:]
     out += [("factors", replace(_SAC, hidden=256, epochs=20))]  # ~4x the cost of a width-64 epoch
