@@ -51,7 +51,8 @@ class OraclePatch:
         arrays["patch_mask"][:] = mask
         arrays["patch_value"][:] = 0.0
         if mask.any():
-            alpha = float(agent.alpha) if self.soft else 0.0
+            alpha = getattr(agent, "alpha", 0.0) if self.soft else 0.0
+            alpha = float(alpha.detach() if hasattr(alpha, "detach") else alpha)  # a tensor for SAC
 
             def policy(s):
                 if not self.soft:
