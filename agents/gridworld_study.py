@@ -107,8 +107,6 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     out += [("entropy", replace(_ORACLE, k=10, epochs=50, target_entropy=0.0))]
     out += [("k10", replace(k10, num_critics=5, seed=1))]
     out += [("entropy", replace(k10, num_critics=10, eta=0.0, target_entropy=0.0))]
-    # SAC learned at the paper's width 256 where it mostly failed at width 64: the paper's fix there next.
-    out += [("paper", _paper("oracle"))]
     alpha = fixed_alpha_specs()
     out += alpha[:3]  # SAC-OraclePatch with alpha 0.1 (plain and soft patch), and the soft patch alone
     # The paper preset's RAVL ensemble (N = 10, eta = 1) at k = 10, width 64: never run at auto alpha.
@@ -117,6 +115,9 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     out += [("k10", replace(k10, num_critics=5, seed=seed)) for seed in (2, 0)]
     out += mid[2:]
     out += [("factors", replace(_SAC, hidden=256, epochs=20))]  # ~4x the cost of a width-64 epoch
+    # SAC learned at the paper's width 256 where it mostly failed at width 64: the paper's fix there.
+    # ~60 s wall per epoch on a shared core; it parked at mu0 from epoch 10 (run to 30 of 150 so far).
+    out += [("paper", _paper("oracle"))]
     return out
 
 
