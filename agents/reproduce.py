@@ -172,6 +172,11 @@ def reproduce_gridworld(args) -> int:
     if args.summarize:
         print(summarize(out))
         return 0
+    if args.probe:
+        from .gridworld_probe import probe_report
+
+        print("\n\n".join(probe_report(d) for d in args.probe))
+        return 0
     if args.preset == "study":
         return run_study(args)
     specs = build_specs(args)
@@ -233,4 +238,7 @@ def add_parser(subparsers, command: str) -> None:
     p.add_argument("--out", default="runs/gridworld")
     p.add_argument("--no-resume", action="store_true")
     p.add_argument("--summarize", action="store_true", help="only print the table of every run under --out")
+    p.add_argument("--probe", nargs="+", metavar="RUN_DIR", default=None,
+                   help="only print what each run's critic believes from the start to the goal, against the "
+                        "true values (agents.gridworld_probe)")
     p.set_defaults(func=reproduce_gridworld)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from eor_envs.cli import main
@@ -19,3 +20,24 @@ def test_reproduce_gridworld_tiny_writes_figures_and_table(tmp_path, capsys):
     assert "SAC [k=5]" in text and "SAC-OraclePatch [k=5]" in text and "RAVL (N=3, eta=1) [k=5]" in text
     assert "In short:" in capsys.readouterr().out
     assert main(["reproduce", "gridworld", "--summarize", "--out", str(out)]) == 0
+
+
+def test_probe_reports_critic_and_true_values_of_a_run(tmp_path, capsys):
+    from agents.gridworld import GridRunSpec, run_gridworld
+    from agents.gridworld_probe import load_run_agent, probe
+    from eor_envs.gridworld.core import GridWorldParams
+
+    spec = GridRunSpec(epochs=1, num_rollouts=32, updates_per_epoch=2, checkpoint_every=1, diag_every=1)
+    run = run_gridworld(spec, tmp_path)
+    agent, loaded, epoch = load_run_agent(run)
+    assert epoch == 1 and loaded["agent"] == "sac"
+    res = probe(agent, GridWorldParams())
+    np.testing.assert_allclose(res["points"][-1], (4.0, 8.0))
+    for name in ("policy", "toward goal", "stay"):
+        assert np.isfinite(res[f"{name}/critic"]).all() and np.isfinite(res[f"{name}/true"]).all()
+    # standing still at the goal: reward 1 now, then the policy's value from the goal
+    assert res["stay/true"][-1] > 1.0
+    assert main(["reproduce", "gridworld", "--probe", str(run)]) == 0
+    assert "toward goal" in capsys.readouterr().out
+    with pytest.raises(FileNotFoundError, match="spec.json"):
+        load_run_agent(tmp_path)

@@ -1,0 +1,75 @@
+"""What a trained grid-world critic believes along the way from the start to the goal, against the
+truth: `eor reproduce gridworld --probe RUN_DIR [...]`.
+
+At 5 points on the segment from the centre of mu0 (0, 0) to the goal g, and for three actions (the
+deterministic policy's, one step towards g `clip(g - s, -1, 1)`, and standing still), it prints the
+critics' min_j Q_j(s, a) (the value the actor maximises) and the true Q^pi(s, a) of the current
+deterministic policy (Monte Carlo in the true dynamics, tail below 0.01). A critic that ranks the
+goal below the start, or gives every action the same value, explains a policy that stops moving;
+the per-epoch diagnostics (`agents.gridworld_diagnostics`) measure errors at buffer states only.
+It reads the run's last checkpoint (`checkpoint.pt`, written every 5 epochs).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from eor_envs.gridworld.core import GridWorldParams
+from eor_envs.gridworld.values import policy_q_value
+
+from .common.checkpoint import load_checkpoint
+from .sac import SAC, SACConfig
+
+FRACTIONS = (0.0, 0.25, 0.5, 0.75, 1.0)
+
+
+def load_run_agent(run_dir: str | Path) -> tuple[SAC, dict, int]:
+    """(agent at the last checkpoint, the run's spec.json, that checkpoint's epoch)."""
+    run_dir = Path(run_dir)
+    spec_path = run_dir / "spec.json"
+    if not spec_path.is_file():
+        raise FileNotFoundError(f"{run_dir} is not a grid-world run directory (no spec.json)")
+    state = load_checkpoint(run_dir / "checkpoint.pt")
+    if not isinstance(state, dict) or "agent" not in state.get("mbpo", {}):
+        raise ValueError(f"{run_dir / 'checkpoint.pt'} is not a grid-world run checkpoint (no mbpo.agent)")
+    sac_state = state["mbpo"]["agent"]
+    agent = SAC(SACConfig(**{**sac_state["config"], "device": "cpu"}), seed=0)
+    agent.load_state_dict(sac_state)
+    return agent, json.loads(spec_path.read_text()), int(state["mbpo"]["epoch"])
+
+
+def probe(agent: SAC, params: GridWorldParams, fractions=FRACTIONS) -> dict[str, np.ndarray]:
+    """points [P, 2], and for each action name: actions [P, 2], critic min-Q [P], true Q^pi [P]."""
+    goal = np.asarray(params.goal, dtype=np.float64)
+    pts = np.outer(np.asarray(fractions, dtype=np.float64), goal)
+
+    def policy(s):
+        return agent.act(s)
+
+    out: dict[str, np.ndarray] = {"points": pts}
+    for name, act in (("policy", agent.act(pts).astype(np.float64)), ("toward goal", np.clip(goal - pts, -1, 1)),
+                      ("stay", np.zeros_like(pts))):
+        out[f"{name}/action"] = act
+        out[f"{name}/critic"] = agent.q_values(pts, act).min(axis=0)
+        out[f"{name}/true"] = policy_q_value(policy, pts, act, params, tail_tol=0.01)
+    return out
+
+
+def probe_report(run_dir: str | Path) -> str:
+    agent, spec, epoch = load_run_agent(run_dir)
+    params = GridWorldParams(goal=tuple(spec.get("goal", (4.0, 8.0))))
+    res = probe(agent, params)
+    pts = res["points"]
+    head = "| action | " + " | ".join(f"({x:g}, {y:g})" for x, y in pts) + " |"
+    lines = [f"{Path(run_dir).name} ({spec.get('label', '?')}), checkpoint epoch {epoch}, alpha "
+             f"{float(agent.alpha.detach()):.3g}: critic min-Q / true Q^pi from the start (0, 0) to the goal",
+             "", head, "|---" * (len(pts) + 1) + "|"]
+    for name in ("policy", "toward goal", "stay"):
+        cells = [f"{c:.1f} / {t:.1f}" for c, t in zip(res[f"{name}/critic"], res[f"{name}/true"], strict=True)]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    acts = ", ".join(f"({a:+.2f}, {b:+.2f})" for a, b in res["policy/action"])
+    lines.append(f"\npolicy actions at those points: {acts}")
+    return "\n".join(lines)
