@@ -81,6 +81,8 @@ class GridRunSpec:
             name += f"_a{self.alpha:g}"
         if self.soft_patch:
             name += "_psoft"
+        if self.buffer_retain_epochs != 5:
+            name += f"_ret{self.buffer_retain_epochs}"
         if self.goal != (4.0, 8.0):
             name += f"_g{self.goal[0]:g},{self.goal[1]:g}"
         if self.bf16:

@@ -26,6 +26,8 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
   alpha       alpha fixed at 0.1 instead of auto-tuned (`fixed_alpha_specs`): SAC-OraclePatch (plain and
               soft patch), SAC-N (N = 10) and RAVL (N = 10, eta = 1) at k = 10 (50 epochs) and k = 5
               (30-40 epochs), then SAC; SAC-OraclePatch with the soft patch and auto alpha; seed 0.
+  retain      every epoch's rollouts kept (retain 50 = the run length, not 5) at k = 10: SAC-OraclePatch,
+              SAC-N (N = 10), RAVL (N = 10, eta = 1), SAC; seed 0 (`retain_specs`).
   paper       runs of `--preset paper` (k = 10, width 256, 150 epochs): SAC, then SAC-OraclePatch; seed 0.
 """
 
@@ -73,6 +75,17 @@ def fixed_alpha_specs(alpha: float = 0.1) -> list[tuple[str, GridRunSpec]]:
     )]
 
 
+def retain_specs(epochs: int = 50) -> list[tuple[str, GridRunSpec]]:
+    """`--probe` showed every bounded agent at k = 10 valuing the goal at or below the start: the goal's
+    transitions (seen in epochs ~5-10) leave the 5-epoch buffer once the policy stops going there, and
+    the ensemble min or the patched values then extrapolate low. Keep every epoch's rollouts (retain =
+    the run length; ~25M transitions, ~1 GB in memory and per checkpoint at k = 10)."""
+    k10 = replace(_RAVL, k=10, epochs=epochs, buffer_retain_epochs=epochs)
+    return [("retain", s) for s in (replace(_ORACLE, k=10, epochs=epochs, buffer_retain_epochs=epochs),
+                                     replace(k10, num_critics=10, eta=0.0), replace(k10, num_critics=10),
+                                     replace(_SAC, k=10, epochs=epochs, buffer_retain_epochs=epochs))]
+
+
 def study_specs() -> list[tuple[str, GridRunSpec]]:
     """(group, spec) in run order: the first seed of every group before the later seeds."""
     out: list[tuple[str, GridRunSpec]] = []
@@ -111,6 +124,7 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     out += alpha[:3]  # SAC-OraclePatch with alpha 0.1 (plain and soft patch), and the soft patch alone
     # The paper preset's RAVL ensemble (N = 10, eta = 1) at k = 10, width 64: never run at auto alpha.
     out += [("k10", replace(k10, num_critics=10))]
+    out += retain_specs()
     out += alpha[3:]
     out += [("k10", replace(k10, num_critics=5, seed=seed)) for seed in (2, 0)]
     out += mid[2:]

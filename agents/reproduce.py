@@ -140,6 +140,7 @@ def summarize(root: Path) -> str:
                       + (f" te{spec['target_entropy']:g}" if spec.get("target_entropy") is not None else "")
                       + (f" alpha={spec['alpha']:g} fixed" if spec.get("alpha") is not None else "")
                       + (" soft patch" if spec.get("soft_patch") else "")
+                      + (f" retain {spec['buffer_retain_epochs']}" if spec.get("buffer_retain_epochs", 5) != 5 else "")
                       + (f" goal({goal[0]:g},{goal[1]:g})" if goal != (4.0, 8.0) else "")
                       + (" bf16" if spec.get("bf16") else ""))
         groups.setdefault(group_of(d.name), []).append(r)

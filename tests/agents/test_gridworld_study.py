@@ -24,7 +24,7 @@ def test_every_study_run_has_its_own_directory_and_group():
     names = [s.run_name for _, s in specs]
     assert len(names) == len(set(names))
     assert {g for g, _ in specs} == {"main-k5", "goal-2,4", "k10", "ravl-sweep", "entropy", "factors",
-                                       "alpha", "paper"}
+                                       "alpha", "retain", "paper"}
     for group, spec in specs:
         assert group_of(spec.run_name) == group
     assert all(group_of(replace(s, seed=0).run_name) == "main-k5" for s in MAIN)  # the demo's runs
@@ -51,6 +51,7 @@ def test_fixed_alpha_runs_are_named_and_configured_apart():
         GridRunSpec(alpha=0.0)
     soft = GridRunSpec(agent="oracle", alpha=0.1, soft_patch=True)
     assert soft.run_name.endswith("_a0.1_psoft")
+    assert GridRunSpec(buffer_retain_epochs=50).run_name.endswith("_ret50")
     with pytest.raises(ValueError, match="soft_patch"):
         GridRunSpec(agent="sac", soft_patch=True)
 
