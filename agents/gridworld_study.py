@@ -124,7 +124,12 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     out += alpha[:3]  # SAC-OraclePatch with alpha 0.1 (plain and soft patch), and the soft patch alone
     # The paper preset's RAVL ensemble (N = 10, eta = 1) at k = 10, width 64: never run at auto alpha.
     out += [("k10", replace(k10, num_critics=10))]
-    out += retain_specs()
+    out += retain_specs()[:1]
+    # --probe: the parked OraclePatch critics hold a flat overestimate at the start (26 vs true 0, left from
+    # the early soft values of alpha ~1) while the edge is patched ~0: a small fixed alpha keeps that
+    # entropy plateau small (<= 0.01 log 4 / (1 - gamma) = 1.4) from the first epoch.
+    out += [("alpha", replace(_ORACLE, k=10, epochs=50, alpha=0.01))]
+    out += retain_specs()[1:]
     out += alpha[3:]
     out += [("k10", replace(k10, num_critics=5, seed=seed)) for seed in (2, 0)]
     out += mid[2:]
