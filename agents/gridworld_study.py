@@ -124,6 +124,9 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     out += alpha[:3]  # SAC-OraclePatch with alpha 0.1 (plain and soft patch), and the soft patch alone
     # The paper preset's RAVL ensemble (N = 10, eta = 1) at k = 10, width 64: never run at auto alpha.
     out += [("k10", replace(k10, num_critics=10))]
+    # SAC learned at the paper's width 256 where it mostly failed at width 64: the paper's fix there.
+    # ~60 s wall per epoch on a shared core; parked near mu0 in epochs 10-25, moving again from 26.
+    out += [("paper", _paper("oracle"))]
     out += retain_specs()[:1]
     # --probe: the parked OraclePatch critics hold a flat overestimate at the start (26 vs true 0, left from
     # the early soft values of alpha ~1) while the edge is patched ~0: a small fixed alpha keeps that
@@ -134,9 +137,6 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     out += [("k10", replace(k10, num_critics=5, seed=seed)) for seed in (2, 0)]
     out += mid[2:]
     out += [("factors", replace(_SAC, hidden=256, epochs=20))]  # ~4x the cost of a width-64 epoch
-    # SAC learned at the paper's width 256 where it mostly failed at width 64: the paper's fix there.
-    # ~60 s wall per epoch on a shared core; it parked at mu0 from epoch 10 (run to 30 of 150 so far).
-    out += [("paper", _paper("oracle"))]
     return out
 
 
