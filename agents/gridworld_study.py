@@ -27,7 +27,7 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               soft patch), SAC-N (N = 10) and RAVL (N = 10, eta = 1) at k = 10 (50 epochs) and k = 5
               (30-40 epochs), then SAC; SAC-OraclePatch with the soft patch and auto alpha; seed 0.
   retain      every epoch's rollouts kept (retain 50 = the run length, not 5) at k = 10: SAC-OraclePatch,
-              SAC-N (N = 10), RAVL (N = 10, eta = 1), SAC; seed 0 (`retain_specs`).
+              RAVL (N = 10, eta = 1), SAC-N (N = 10), SAC; seeds 1, 2 of OraclePatch and RAVL (`retain_specs`).
   paper       runs of `--preset paper` (k = 10, width 256, 150 epochs): SAC, then SAC-OraclePatch; seed 0.
 """
 
@@ -80,10 +80,13 @@ def retain_specs(epochs: int = 50) -> list[tuple[str, GridRunSpec]]:
     transitions (seen in epochs ~5-10) leave the 5-epoch buffer once the policy stops going there, and
     the ensemble min or the patched values then extrapolate low. Keep every epoch's rollouts (retain =
     the run length; ~25M transitions, ~1 GB in memory and per checkpoint at k = 10)."""
-    k10 = replace(_RAVL, k=10, epochs=epochs, buffer_retain_epochs=epochs)
-    return [("retain", s) for s in (replace(_ORACLE, k=10, epochs=epochs, buffer_retain_epochs=epochs),
-                                     replace(k10, num_critics=10, eta=0.0), replace(k10, num_critics=10),
-                                     replace(_SAC, k=10, epochs=epochs, buffer_retain_epochs=epochs))]
+    oracle = replace(_ORACLE, k=10, epochs=epochs, buffer_retain_epochs=epochs)
+    ravl = replace(_RAVL, k=10, epochs=epochs, buffer_retain_epochs=epochs, num_critics=10)
+    # SAC-OraclePatch learned here (seed 0, epoch 21): RAVL next, then the seeds.
+    return [("retain", s) for s in (oracle, ravl, replace(ravl, eta=0.0), replace(oracle, seed=1),
+                                     replace(oracle, seed=2), replace(_SAC, k=10, epochs=epochs,
+                                                                      buffer_retain_epochs=epochs),
+                                     replace(ravl, seed=1), replace(ravl, seed=2))]
 
 
 def study_specs() -> list[tuple[str, GridRunSpec]]:
@@ -124,15 +127,14 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     out += alpha[:3]  # SAC-OraclePatch with alpha 0.1 (plain and soft patch), and the soft patch alone
     # The paper preset's RAVL ensemble (N = 10, eta = 1) at k = 10, width 64: never run at auto alpha.
     out += [("k10", replace(k10, num_critics=10))]
+    out += retain_specs()
     # SAC learned at the paper's width 256 where it mostly failed at width 64: the paper's fix there.
     # ~60 s wall per epoch on a shared core; parked near mu0 in epochs 10-25, moving again from 26.
     out += [("paper", _paper("oracle"))]
-    out += retain_specs()[:1]
     # --probe: the parked OraclePatch critics hold a flat overestimate at the start (26 vs true 0, left from
     # the early soft values of alpha ~1) while the edge is patched ~0: a small fixed alpha keeps that
     # entropy plateau small (<= 0.01 log 4 / (1 - gamma) = 1.4) from the first epoch.
     out += [("alpha", replace(_ORACLE, k=10, epochs=50, alpha=0.01))]
-    out += retain_specs()[1:]
     out += alpha[3:]
     out += [("k10", replace(k10, num_critics=5, seed=seed)) for seed in (2, 0)]
     out += mid[2:]
