@@ -82,10 +82,10 @@ def retain_specs(epochs: int = 50) -> list[tuple[str, GridRunSpec]]:
     the run length; ~25M transitions, ~1 GB in memory and per checkpoint at k = 10)."""
     oracle = replace(_ORACLE, k=10, epochs=epochs, buffer_retain_epochs=epochs)
     ravl = replace(_RAVL, k=10, epochs=epochs, buffer_retain_epochs=epochs, num_critics=10)
-    # SAC-OraclePatch learned here (seed 0, epoch 21): RAVL next, then the seeds.
-    return [("retain", s) for s in (oracle, ravl, replace(ravl, eta=0.0), replace(oracle, seed=1),
-                                     replace(oracle, seed=2), replace(_SAC, k=10, epochs=epochs,
-                                                                      buffer_retain_epochs=epochs),
+    # SAC-OraclePatch learned here (seed 0, from epoch 21): RAVL next, then its seeds before the rest.
+    return [("retain", s) for s in (oracle, ravl, replace(oracle, seed=1), replace(oracle, seed=2),
+                                     replace(ravl, eta=0.0), replace(_SAC, k=10, epochs=epochs,
+                                                                     buffer_retain_epochs=epochs),
                                      replace(ravl, seed=1), replace(ravl, seed=2))]
 
 
