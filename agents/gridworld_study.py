@@ -27,7 +27,8 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               soft patch), SAC-N (N = 10) and RAVL (N = 10, eta = 1) at k = 10 (50 epochs) and k = 5
               (30-40 epochs), then SAC; SAC-OraclePatch with the soft patch and auto alpha; seed 0.
   retain      every epoch's rollouts kept (retain 50 = the run length, not 5) at k = 10: SAC-OraclePatch,
-              RAVL (N = 10, eta = 1), SAC-N (N = 10), SAC; seeds 1, 2 of OraclePatch and RAVL (`retain_specs`).
+              RAVL (N = 10, eta = 1), SAC-N (N = 10), SAC; seeds 1, 2 of OraclePatch, SAC-N and RAVL
+              (`retain_specs`).
   paper       runs of `--preset paper` (k = 10, width 256, 150 epochs): SAC, then SAC-OraclePatch; seed 0.
 """
 
@@ -82,10 +83,11 @@ def retain_specs(epochs: int = 50) -> list[tuple[str, GridRunSpec]]:
     the run length; ~25M transitions, ~1 GB in memory and per checkpoint at k = 10)."""
     oracle = replace(_ORACLE, k=10, epochs=epochs, buffer_retain_epochs=epochs)
     ravl = replace(_RAVL, k=10, epochs=epochs, buffer_retain_epochs=epochs, num_critics=10)
-    # SAC-OraclePatch learned here (seed 0, from epoch 21): RAVL next, then its seeds before the rest.
-    return [("retain", s) for s in (oracle, ravl, replace(oracle, seed=1), replace(oracle, seed=2),
-                                     replace(ravl, eta=0.0), replace(_SAC, k=10, epochs=epochs,
-                                                                     buffer_retain_epochs=epochs),
+    sac_n = replace(ravl, eta=0.0)
+    # SAC-OraclePatch learned here (seed 0, from epoch 21), then SAC-N (seed 0, epoch 38): their seeds first.
+    return [("retain", s) for s in (oracle, ravl, replace(oracle, seed=1), replace(oracle, seed=2), sac_n,
+                                     replace(sac_n, seed=1), replace(sac_n, seed=2),
+                                     replace(_SAC, k=10, epochs=epochs, buffer_retain_epochs=epochs),
                                      replace(ravl, seed=1), replace(ravl, seed=2))]
 
 
