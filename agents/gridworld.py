@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 import gymnasium as gym
@@ -71,23 +71,37 @@ class GridRunSpec:
     def env_id(self) -> str:
         return ENV_IDS.get(self.k, "eor/GridWorldRollout-v0")
 
+    def variant_tags(self) -> list[tuple[str, str]]:
+        """(run-name suffix, table label suffix) for each field away from the study's defaults."""
+        tags = []
+        if self.target_entropy is not None:
+            tags.append((f"_te{self.target_entropy:g}", f" te{self.target_entropy:g}"))
+        if self.alpha is not None:
+            tags.append((f"_a{self.alpha:g}", f" alpha={self.alpha:g} fixed"))
+        if self.soft_patch:
+            tags.append(("_psoft", " soft patch"))
+        if self.buffer_retain_epochs != 5:
+            tags.append((f"_ret{self.buffer_retain_epochs}", f" retain {self.buffer_retain_epochs}"))
+        if self.goal != (4.0, 8.0):
+            tags.append((f"_g{self.goal[0]:g},{self.goal[1]:g}", f" goal({self.goal[0]:g},{self.goal[1]:g})"))
+        if self.bf16:
+            tags.append(("_bf16", " bf16"))
+        return tags
+
     @property
     def run_name(self) -> str:
         name = f"{self.agent}_k{self.k}_N{self.num_critics}_eta{self.eta:g}_w{self.hidden}_r{self.num_rollouts}" \
                f"_G{self.updates_per_epoch}_s{self.seed}"
-        if self.target_entropy is not None:
-            name += f"_te{self.target_entropy:g}"
-        if self.alpha is not None:
-            name += f"_a{self.alpha:g}"
-        if self.soft_patch:
-            name += "_psoft"
-        if self.buffer_retain_epochs != 5:
-            name += f"_ret{self.buffer_retain_epochs}"
-        if self.goal != (4.0, 8.0):
-            name += f"_g{self.goal[0]:g},{self.goal[1]:g}"
-        if self.bf16:
-            name += "_bf16"
-        return name
+        return name + "".join(n for n, _ in self.variant_tags())
+
+    @classmethod
+    def from_json(cls, d: dict) -> GridRunSpec:
+        """The spec from a run's spec.json (which also holds label, env_id and device)."""
+        names = {f.name for f in fields(cls)}
+        kw = {k: v for k, v in d.items() if k in names}
+        if "goal" in kw:
+            kw["goal"] = tuple(kw["goal"])
+        return cls(**kw)
 
     @property
     def label(self) -> str:

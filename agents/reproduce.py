@@ -134,15 +134,9 @@ def summarize(root: Path) -> str:
     groups: dict[str, list[dict]] = {}
     for d, r in zip(dirs, load_runs(dirs), strict=True):
         spec = r["spec"]
-        goal = tuple(spec.get("goal", (4.0, 8.0)))
+        tags = "".join(label for _, label in GridRunSpec.from_json(spec).variant_tags())
         r["label"] = (f"{spec['label']} w{spec['hidden']} r{spec['num_rollouts']} G{spec['updates_per_epoch']}"
-                      f" E{spec['epochs']}"
-                      + (f" te{spec['target_entropy']:g}" if spec.get("target_entropy") is not None else "")
-                      + (f" alpha={spec['alpha']:g} fixed" if spec.get("alpha") is not None else "")
-                      + (" soft patch" if spec.get("soft_patch") else "")
-                      + (f" retain {spec['buffer_retain_epochs']}" if spec.get("buffer_retain_epochs", 5) != 5 else "")
-                      + (f" goal({goal[0]:g},{goal[1]:g})" if goal != (4.0, 8.0) else "")
-                      + (" bf16" if spec.get("bf16") else ""))
+                      f" E{spec['epochs']}{tags}")
         groups.setdefault(group_of(d.name), []).append(r)
     return "\n".join(f"#### {g}\n\n{results_table(rs)[1]}" for g, rs in sorted(groups.items()))
 
