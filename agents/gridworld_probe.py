@@ -21,6 +21,7 @@ from eor_envs.gridworld.core import GridWorldParams
 from eor_envs.gridworld.values import policy_q_value
 
 from .common.checkpoint import load_checkpoint
+from .gridworld import GridRunSpec
 from .sac import SAC, SACConfig
 
 FRACTIONS = (0.0, 0.25, 0.5, 0.75, 1.0)
@@ -46,21 +47,18 @@ def probe(agent: SAC, params: GridWorldParams, fractions=FRACTIONS) -> dict[str,
     goal = np.asarray(params.goal, dtype=np.float64)
     pts = np.outer(np.asarray(fractions, dtype=np.float64), goal)
 
-    def policy(s):
-        return agent.act(s)
-
     out: dict[str, np.ndarray] = {"points": pts}
     for name, act in (("policy", agent.act(pts).astype(np.float64)), ("toward goal", np.clip(goal - pts, -1, 1)),
                       ("stay", np.zeros_like(pts))):
         out[f"{name}/action"] = act
         out[f"{name}/critic"] = agent.q_values(pts, act).min(axis=0)
-        out[f"{name}/true"] = policy_q_value(policy, pts, act, params, tail_tol=0.01)
+        out[f"{name}/true"] = policy_q_value(agent.act, pts, act, params, tail_tol=0.01)
     return out
 
 
 def probe_report(run_dir: str | Path) -> str:
     agent, spec, epoch = load_run_agent(run_dir)
-    params = GridWorldParams(goal=tuple(spec.get("goal", (4.0, 8.0))))
+    params = GridWorldParams(goal=GridRunSpec.from_json(spec).goal)
     res = probe(agent, params)
     pts = res["points"]
     head = "| action | " + " | ".join(f"({x:g}, {y:g})" for x, y in pts) + " |"
