@@ -28,7 +28,8 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               (30-40 epochs), then SAC; SAC-OraclePatch with the soft patch and auto alpha; seed 0.
   retain      every epoch's rollouts kept (retain 50 = the run length, not 5) at k = 10: SAC-OraclePatch,
               RAVL (N = 10, eta = 1), SAC-N (N = 10), SAC; seeds 1, 2 of OraclePatch, SAC-N and RAVL
-              (`retain_specs`).
+              (`retain_specs`); then (`retain_followup_specs`) RAVL (N = 10, eta = 0.1) at k = 10 and, at
+              k = 5 with all 40 epochs kept, SAC-OraclePatch, SAC-N (N = 10), RAVL (N = 10 and 3, eta = 1), SAC.
   paper       runs of `--preset paper` (k = 10, width 256, 150 epochs): SAC, then SAC-OraclePatch; seed 0.
 """
 
@@ -91,6 +92,17 @@ def retain_specs(epochs: int = 50) -> list[tuple[str, GridRunSpec]]:
                                      replace(ravl, seed=1), replace(ravl, seed=2))]
 
 
+def retain_followup_specs() -> list[tuple[str, GridRunSpec]]:
+    """After the retain runs at k = 10 (SAC-N with N = 10 learned in seed 0, RAVL with eta = 1 did not):
+    does a small diversity weight keep SAC-N's learning; and does keeping every epoch change the demo's
+    k = 5 (goal outside the reach box), where no retain-5 bounded agent learned? Seed 0; k = 5 runs keep
+    all 40 epochs (~10M transitions)."""
+    ravl10 = replace(_RAVL, k=10, epochs=50, buffer_retain_epochs=50, num_critics=10, eta=0.1)
+    k5 = [replace(s, buffer_retain_epochs=s.epochs) for s in MAIN]
+    return [("retain", s) for s in (ravl10, k5[1], replace(k5[2], num_critics=10, eta=0.0),
+                                     replace(k5[2], num_critics=10), k5[0], k5[2])]
+
+
 def study_specs() -> list[tuple[str, GridRunSpec]]:
     """(group, spec) in run order: the first seed of every group before the later seeds."""
     out: list[tuple[str, GridRunSpec]] = []
@@ -129,7 +141,8 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     out += alpha[:3]  # SAC-OraclePatch with alpha 0.1 (plain and soft patch), and the soft patch alone
     # The paper preset's RAVL ensemble (N = 10, eta = 1) at k = 10, width 64: never run at auto alpha.
     out += [("k10", replace(k10, num_critics=10))]
-    out += retain_specs()
+    retain = retain_specs()
+    out += retain[:-2] + retain_followup_specs() + retain[-2:]  # RAVL eta = 1 seeds 1, 2 after
     # SAC learned at the paper's width 256 where it mostly failed at width 64: the paper's fix there.
     # ~60 s wall per epoch on a shared core; parked near mu0 in epochs 10-25, moving again from 26.
     out += [("paper", _paper("oracle"))]
@@ -165,12 +178,31 @@ def run_worker(out: str | Path, device: str = "cpu") -> int:
     return done
 
 
+def _epochs_done(run_dir: Path) -> int:
+    metrics = run_dir / "metrics.csv"
+    return len(metrics.read_text().strip().splitlines()) - 1 if metrics.is_file() else 0
+
+
 def _finished(run_dir: Path, spec: GridRunSpec) -> bool:
-    hist = run_dir / "history.pt"
-    if not hist.is_file() or not (run_dir / "metrics.csv").is_file():
-        return False
-    lines = (run_dir / "metrics.csv").read_text().strip().splitlines()
-    return len(lines) - 1 >= spec.epochs
+    return (run_dir / "history.pt").is_file() and _epochs_done(run_dir) >= spec.epochs
+
+
+def pending_report(out: str | Path) -> str:
+    """The study runs a worker would still train, in the order it claims them: what a session starting
+    workers is about to spend its cores on (`eor reproduce gridworld --pending`)."""
+    out = Path(out)
+    rows = []
+    for group, spec in study_specs():
+        run_dir = out / spec.run_name
+        if _finished(run_dir, spec):
+            continue
+        claim = run_dir / "claim"
+        state = "running" if claim.exists() and _alive(claim) else "waiting"
+        rows.append(f"{len(rows) + 1:>3}  {group:<11} {_epochs_done(run_dir):>3}/{spec.epochs:<3} {state:<8} "
+                    f"{spec.run_name}")
+    total = len(study_specs())
+    head = f"{len(rows)} of {total} study runs not finished under {out}/ (claim order; epochs done/total):"
+    return "\n".join([head, *rows]) if rows else f"all {total} study runs under {out}/ are finished"
 
 
 def _alive(claim: Path) -> bool:

@@ -167,6 +167,11 @@ def reproduce_gridworld(args) -> int:
     if args.summarize:
         print(summarize(out))
         return 0
+    if args.pending:
+        from .gridworld_study import pending_report
+
+        print(pending_report(out))
+        return 0
     if args.probe:
         from .gridworld_probe import probe_report
 
@@ -233,6 +238,9 @@ def add_parser(subparsers, command: str) -> None:
     p.add_argument("--out", default="runs/gridworld")
     p.add_argument("--no-resume", action="store_true")
     p.add_argument("--summarize", action="store_true", help="only print the table of every run under --out")
+    p.add_argument("--pending", action="store_true",
+                   help="only list the --preset study runs not yet finished under --out, in the order workers "
+                        "take them")
     p.add_argument("--probe", nargs="+", metavar="RUN_DIR", default=None,
                    help="only print what each run's critic believes from the start to the goal, against the "
                         "true values (agents.gridworld_probe)")

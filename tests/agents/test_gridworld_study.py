@@ -12,7 +12,7 @@ import pytest
 
 from agents.gridworld import GridRunSpec
 from agents.gridworld_diagnostics import normalized_score
-from agents.gridworld_study import MAIN, claim_next, group_of, release, study_specs
+from agents.gridworld_study import MAIN, claim_next, group_of, pending_report, release, study_specs
 from agents.reproduce import build_specs
 from eor_envs.cli import build_parser
 from eor_envs.gridworld.core import GridWorldParams, optimal_actions, sample_starts
@@ -93,6 +93,26 @@ def test_other_hosts_claims_are_respected(tmp_path):
     d.mkdir()
     (d / "claim").write_text(json.dumps({"pid": 1, "host": "another-machine"}))
     assert claim_next(tmp_path, specs) is None
+
+
+def test_pending_lists_unfinished_study_runs_in_claim_order(tmp_path):
+    specs = [s for _, s in study_specs()]
+    first, second = specs[0], specs[1]
+    lines = pending_report(tmp_path).splitlines()
+    assert lines[0].startswith(f"{len(specs)} of {len(specs)} ")
+    assert lines[1].endswith(first.run_name) and "0/" in lines[1] and "waiting" in lines[1]
+    done = tmp_path / first.run_name
+    done.mkdir()
+    (done / "metrics.csv").write_text("epoch\n" + "".join(f"{e}\n" for e in range(1, first.epochs + 1)))
+    (done / "history.pt").write_bytes(b"x")
+    half = tmp_path / second.run_name
+    half.mkdir()
+    (half / "metrics.csv").write_text("epoch\n1\n2\n")
+    assert claim_next(tmp_path, [second]) == second  # this process holds the claim: running
+    lines = pending_report(tmp_path).splitlines()
+    assert lines[0].startswith(f"{len(specs) - 1} of {len(specs)} ")
+    assert all(not line.endswith(first.run_name) for line in lines)
+    assert lines[1].endswith(second.run_name) and f"2/{second.epochs}" in lines[1] and "running" in lines[1]
 
 
 @pytest.mark.parametrize("goal", [(4.0, 8.0), (2.0, 4.0)])
