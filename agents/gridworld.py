@@ -125,7 +125,8 @@ def sac_config_for(spec: GridRunSpec, device: str = "cpu", autocast_bf16: bool =
 
 def run_gridworld(spec: GridRunSpec, out_dir: str | Path, device: str = "cpu", resume: bool = True,
                   show_progress: bool = False, threads: int = 1, autocast_bf16: bool = False) -> Path:
-    """Train one run into `out_dir/<run_name>/` (metrics.csv, history.pt, spec.json). Returns that dir."""
+    """Train one run into `out_dir/<run_name>/` (metrics.csv, history.pt, spec.json, and policy.pt: the final
+    actor alone, for `eor evaluate`, since checkpoint.pt holds the whole buffer). Returns that dir."""
     limit_threads(threads)
     seed_everything(spec.seed)
     run_dir = Path(out_dir) / spec.run_name
@@ -161,6 +162,8 @@ def run_gridworld(spec: GridRunSpec, out_dir: str | Path, device: str = "cpu", r
     state_holder.sync()
     save_checkpoint(run_dir / "history.pt", {"history": diag.history, "spec": asdict(spec),
                                              "final_policy": policy_grid(agent)})
+    save_checkpoint(run_dir / "policy.pt", agent.policy_file(gym_id=spec.env_id, epoch=trainer.epoch,
+                                                             run=spec.run_name))
     return run_dir
 
 

@@ -62,10 +62,7 @@ class OnlineConfig:
 
 def actor_policy_file(sac: SAC, config: OnlineConfig, step: int) -> dict:
     """What a shipped policy file holds: the actor's weights and how to rebuild it."""
-    return {"format": "eor-actor-v1", "task": config.task, "gym_id": config.gym_id, "step": step,
-            "obs_dim": sac.config.obs_dim, "act_dim": sac.config.act_dim, "hidden": config.hidden,
-            "layers": config.layers, "max_action": sac.config.max_action,
-            "actor": {k: v.detach().cpu().clone() for k, v in sac.actor.state_dict().items()}}
+    return sac.policy_file(task=config.task, gym_id=config.gym_id, step=step)
 
 
 def evaluate_actor(sac: SAC, gym_id: str, episodes: int, seed: int) -> np.ndarray:

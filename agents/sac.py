@@ -200,6 +200,14 @@ class SAC:
         return self.critic(o, a).float().cpu().numpy()
 
     # ------------------------------------------------------------------------------------ state
+    def policy_file(self, **meta) -> dict:
+        """The deterministic policy alone as an 'eor-actor-v1' file (what `eor evaluate` and the datasets'
+        behaviour policies load): actor weights, how to rebuild the actor, and `meta` (task, step, ...)."""
+        c = self.config
+        return {"format": "eor-actor-v1", **meta, "obs_dim": c.obs_dim, "act_dim": c.act_dim, "hidden": c.hidden,
+                "layers": c.layers, "max_action": c.max_action,
+                "actor": {k: v.detach().cpu().clone() for k, v in self.actor.state_dict().items()}}
+
     def state_dict(self) -> dict:
         return {
             "config": asdict(self.config), "actor": self.actor.state_dict(),

@@ -134,3 +134,14 @@ def test_save_stop_resume_equals_uninterrupted(tmp_path):
     run_gridworld(replace(spec, epochs=2), tmp_path / "cut", resume=False)  # "stopped" after epoch 2
     resumed = run_gridworld(spec, tmp_path / "cut", resume=True)
     assert _rows(resumed / "metrics.csv") == _rows(full / "metrics.csv")
+
+
+def test_a_run_ships_its_final_policy_apart_from_the_checkpoint(tmp_path):
+    from eor_envs.evaluation import as_policy
+
+    spec = GridRunSpec(agent="sac", epochs=1, **TINY)
+    run = run_gridworld(spec, tmp_path, resume=False)
+    obs = np.random.default_rng(0).uniform(-10, 10, (32, 2)).astype(np.float32)
+    from_policy, from_checkpoint = as_policy(run / "policy.pt"), as_policy(run / "checkpoint.pt")
+    np.testing.assert_array_equal(from_policy(obs), from_checkpoint(obs))
+    assert (run / "policy.pt").stat().st_size < (run / "checkpoint.pt").stat().st_size / 10
