@@ -28,8 +28,9 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               (30-40 epochs), then SAC; SAC-OraclePatch with the soft patch and auto alpha; seed 0.
   retain      every epoch's rollouts kept (retain 50 = the run length, not 5) at k = 10: SAC-OraclePatch,
               RAVL (N = 10, eta = 1), SAC-N (N = 10), SAC; seeds 1, 2 of OraclePatch, SAC-N and RAVL
-              (`retain_specs`); then (`retain_followup_specs`) RAVL (N = 10, eta = 0.1) at k = 10 and, at
-              k = 5 with all 40 epochs kept, SAC-OraclePatch, SAC-N (N = 10), RAVL (N = 10 and 3, eta = 1), SAC.
+              (`retain_specs`); then (`retain_followup_specs`) RAVL (N = 10, eta = 0.1) at k = 10; at k = 5
+              with all 40 epochs kept SAC-OraclePatch, SAC-N (N = 10), SAC, RAVL (N = 3 and 10, eta = 1);
+              SAC seeds 1, 2 at k = 10; SAC-OraclePatch seeds 1, 2 continued to 100 epochs (last 50 kept).
   paper       runs of `--preset paper` (k = 10, width 256, 150 epochs): SAC, then SAC-OraclePatch; seed 0.
 """
 
@@ -99,8 +100,14 @@ def retain_followup_specs() -> list[tuple[str, GridRunSpec]]:
     all 40 epochs (~10M transitions)."""
     ravl10 = replace(_RAVL, k=10, epochs=50, buffer_retain_epochs=50, num_critics=10, eta=0.1)
     k5 = [replace(s, buffer_retain_epochs=s.epochs) for s in MAIN]
+    sac10 = replace(_SAC, k=10, epochs=50, buffer_retain_epochs=50)
+    oracle10 = replace(sac10, agent="oracle", epochs=100)  # seeds 1, 2 had just found the goal at epoch 50
+    # SAC-OraclePatch and SAC-N parked at k = 5 with every epoch kept: then does keeping them stop SAC's
+    # collapse (k = 10 seeds 1, 2 collapsed with 5 epochs kept; k = 5 collapsed in 3 of 3)?
     return [("retain", s) for s in (ravl10, k5[1], replace(k5[2], num_critics=10, eta=0.0),
-                                     replace(k5[2], num_critics=10), k5[0], k5[2])]
+                                     replace(sac10, seed=1), replace(sac10, seed=2), k5[0], k5[2],
+                                     replace(oracle10, seed=1), replace(oracle10, seed=2),
+                                     replace(k5[2], num_critics=10))]
 
 
 def study_specs() -> list[tuple[str, GridRunSpec]]:
@@ -141,8 +148,10 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     out += alpha[:3]  # SAC-OraclePatch with alpha 0.1 (plain and soft patch), and the soft patch alone
     # The paper preset's RAVL ensemble (N = 10, eta = 1) at k = 10, width 64: never run at auto alpha.
     out += [("k10", replace(k10, num_critics=10))]
-    retain = retain_specs()
-    out += retain[:-2] + retain_followup_specs() + retain[-2:]  # RAVL eta = 1 seeds 1, 2 after
+    follow = retain_followup_specs()
+    continued = {s.run_name for _, s in follow}  # OraclePatch seeds 1, 2: the same runs, to 100 epochs
+    retain = [r for r in retain_specs() if r[1].run_name not in continued]
+    out += retain[:-2] + follow[:-1] + retain[-2:] + follow[-1:]  # RAVL eta = 1 seeds 1, 2 near the end
     # SAC learned at the paper's width 256 where it mostly failed at width 64: the paper's fix there.
     # ~60 s wall per epoch on a shared core; parked near mu0 in epochs 10-25, moving again from 26.
     out += [("paper", _paper("oracle"))]
