@@ -30,9 +30,9 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               RAVL (N = 10, eta = 1), SAC-N (N = 10), SAC; seeds 1, 2 of OraclePatch, SAC-N and RAVL
               (`retain_specs`); then (`retain_followup_specs`) RAVL (N = 10, eta = 0.1) at k = 10; at k = 5
               with all 40 epochs kept SAC-OraclePatch, SAC-N (N = 10), SAC, RAVL (N = 3, eta = 1);
-              SAC seeds 1, 2 at k = 10; SAC-OraclePatch seeds 1, 2 continued to 100 epochs (last 50 kept);
-              after RAVL (N = 10, eta = 1) seeds 1, 2: RAVL with N = 5 and 3 (eta = 1) at k = 10, then
-              RAVL (N = 10, eta = 1) at k = 5.
+              SAC seeds 1, 2 at k = 10; RAVL with N = 3 and 5 (eta = 1) at k = 10; SAC-OraclePatch seeds 1, 2
+              continued to 100 epochs (last 50 kept); after RAVL (N = 10, eta = 1) seeds 1, 2: RAVL (N = 10,
+              eta = 1) at k = 5.
   paper       runs of `--preset paper` (k = 10, width 256, 150 epochs): SAC, then SAC-OraclePatch; seed 0.
 """
 
@@ -106,11 +106,11 @@ def retain_followup_specs() -> list[tuple[str, GridRunSpec]]:
     oracle10 = replace(sac10, agent="oracle", epochs=100)  # seeds 1, 2 had just found the goal at epoch 50
     # SAC-OraclePatch and SAC-N parked at k = 5 with every epoch kept: then does keeping them stop SAC's
     # collapse (k = 10 seeds 1, 2 collapsed with 5 epochs kept; k = 5 collapsed in 3 of 3)?
+    # SAC learned in 2 of 3 seeds at k = 10 with every epoch kept: RAVL with the smaller ensembles there.
+    small = [replace(ravl10, num_critics=n, eta=1.0) for n in (3, 5)]
     return [("retain", s) for s in (ravl10, k5[1], replace(k5[2], num_critics=10, eta=0.0),
-                                     replace(sac10, seed=1), replace(sac10, seed=2), k5[0], k5[2],
+                                     replace(sac10, seed=1), replace(sac10, seed=2), k5[0], k5[2], *small,
                                      replace(oracle10, seed=1), replace(oracle10, seed=2),
-                                     # RAVL smaller ensembles with every epoch kept (SAC learned in 2 of 3):
-                                     replace(ravl10, num_critics=5, eta=1.0), replace(ravl10, num_critics=3, eta=1.0),
                                      replace(k5[2], num_critics=10))]
 
 
@@ -155,7 +155,7 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     follow = retain_followup_specs()
     continued = {s.run_name for _, s in follow}  # OraclePatch seeds 1, 2: the same runs, to 100 epochs
     retain = [r for r in retain_specs() if r[1].run_name not in continued]
-    out += retain[:-2] + follow[:-3] + retain[-2:] + follow[-3:]  # RAVL eta = 1 seeds 1, 2 near the end
+    out += retain[:-2] + follow[:-1] + retain[-2:] + follow[-1:]  # RAVL eta = 1 seeds 1, 2 near the end
     # SAC learned at the paper's width 256 where it mostly failed at width 64: the paper's fix there.
     # ~60 s wall per epoch on a shared core; parked near mu0 in epochs 10-25, moving again from 26.
     out += [("paper", _paper("oracle"))]
