@@ -86,6 +86,15 @@ class GridRunSpec:
             tags.append((f"_g{self.goal[0]:g},{self.goal[1]:g}", f" goal({self.goal[0]:g},{self.goal[1]:g})"))
         if self.bf16:
             tags.append(("_bf16", " bf16"))
+        # Not varied by the study so far, but they change training: a run that varies them needs its own dir.
+        if self.layers != 3:
+            tags.append((f"_L{self.layers}", f" {self.layers} layers"))
+        if self.lr != 3e-4:
+            tags.append((f"_lr{self.lr:g}", f" lr {self.lr:g}"))
+        if self.batch_size != 256:
+            tags.append((f"_b{self.batch_size}", f" batch {self.batch_size}"))
+        if self.patch_every:
+            tags.append((f"_pe{self.patch_every}", f" patch every {self.patch_every}"))
         return tags
 
     @property

@@ -31,8 +31,8 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               (`retain_specs`); then (`retain_followup_specs`) RAVL (N = 10, eta = 0.1) at k = 10; at k = 5
               with all 40 epochs kept SAC-OraclePatch, SAC-N (N = 10), SAC, RAVL (N = 3, eta = 1);
               SAC seeds 1, 2 at k = 10; RAVL with N = 3 and 5 (eta = 1) at k = 10; SAC-OraclePatch seeds 1, 2
-              continued to 100 epochs (last 50 kept); after RAVL (N = 10, eta = 1) seeds 1, 2: RAVL (N = 10,
-              eta = 1) at k = 5.
+              continued to 100 epochs (last 50 kept); after RAVL (N = 10, eta = 1) seeds 1, 2:
+              SAC-OraclePatch with the patch refreshed every 250 updates, RAVL (N = 10, eta = 1) at k = 5.
   paper       runs of `--preset paper` (k = 10, width 256, 150 epochs): SAC, then SAC-OraclePatch; seed 0.
 """
 
@@ -111,6 +111,9 @@ def retain_followup_specs() -> list[tuple[str, GridRunSpec]]:
     return [("retain", s) for s in (ravl10, k5[1], replace(k5[2], num_critics=10, eta=0.0),
                                      replace(sac10, seed=1), replace(sac10, seed=2), k5[0], k5[2], *small,
                                      replace(oracle10, seed=1), replace(oracle10, seed=2),
+                                     # SAC-OraclePatch alternated goal / overshoot every other epoch (3 seeds,
+                                     # to epoch 100): is it the patch's once-per-epoch staleness?
+                                     replace(oracle10, epochs=50, patch_every=250),
                                      replace(k5[2], num_critics=10))]
 
 
@@ -155,7 +158,7 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     follow = retain_followup_specs()
     continued = {s.run_name for _, s in follow}  # OraclePatch seeds 1, 2: the same runs, to 100 epochs
     retain = [r for r in retain_specs() if r[1].run_name not in continued]
-    out += retain[:-2] + follow[:-1] + retain[-2:] + follow[-1:]  # RAVL eta = 1 seeds 1, 2 near the end
+    out += retain[:-2] + follow[:-2] + retain[-2:] + follow[-2:]  # RAVL eta = 1 seeds 1, 2 near the end
     # SAC learned at the paper's width 256 where it mostly failed at width 64: the paper's fix there.
     # ~60 s wall per epoch on a shared core; parked near mu0 in epochs 10-25, moving again from 26.
     out += [("paper", _paper("oracle"))]

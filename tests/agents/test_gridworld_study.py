@@ -52,6 +52,9 @@ def test_fixed_alpha_runs_are_named_and_configured_apart():
     soft = GridRunSpec(agent="oracle", alpha=0.1, soft_patch=True)
     assert soft.run_name.endswith("_a0.1_psoft")
     assert GridRunSpec(buffer_retain_epochs=50).run_name.endswith("_ret50")
+    varied = [GridRunSpec(**{f: v}) for f, v in (("layers", 2), ("lr", 1e-3), ("batch_size", 128),
+                                                  ("patch_every", 100))]
+    assert len({s.run_name for s in varied} | {GridRunSpec().run_name}) == len(varied) + 1
     from dataclasses import asdict
     for spec in (soft, GridRunSpec(goal=(2.0, 4.0), buffer_retain_epochs=50, bf16=True)):
         stored = json.loads(json.dumps({**asdict(spec), "label": spec.label, "device": "cpu"}))  # as spec.json
