@@ -23,7 +23,7 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	mkdir -p runs
-	$(PY) -m pytest -q tests/benchmarks --benchmark-only --benchmark-columns=median,iqr,rounds \
+	$(PY) -m pytest -q tests/benchmarks --benchmark-enable --benchmark-only --benchmark-columns=median,iqr,rounds \
 		--benchmark-json=runs/bench.json
 	$(PY) tests/benchmarks/report.py runs/bench.json
 
