@@ -97,15 +97,14 @@ def retain_specs(epochs: int = 50) -> list[tuple[str, GridRunSpec]]:
 
 def retain_followup_specs() -> list[tuple[str, GridRunSpec]]:
     """After the retain runs at k = 10 (SAC-N with N = 10 learned in seed 0, RAVL with eta = 1 did not):
-    does a small diversity weight keep SAC-N's learning; and does keeping every epoch change the demo's
-    k = 5 (goal outside the reach box), where no retain-5 bounded agent learned? Seed 0; k = 5 runs keep
-    all 40 epochs (~10M transitions)."""
+    does a small diversity weight keep SAC-N's learning; does keeping every epoch change the demo's k = 5
+    (goal outside the reach box; all 40 epochs kept, ~10M transitions), where no retain-5 bounded agent
+    learned; does it stop SAC's collapse (k = 10 seeds 1, 2 collapsed with 5 epochs kept)? Then RAVL's
+    smaller ensembles, and SAC-OraclePatch seeds 1, 2 continued. Seed 0 unless stated."""
     ravl10 = replace(_RAVL, k=10, epochs=50, buffer_retain_epochs=50, num_critics=10, eta=0.1)
     k5 = [replace(s, buffer_retain_epochs=s.epochs) for s in MAIN]
     sac10 = replace(_SAC, k=10, epochs=50, buffer_retain_epochs=50)
     oracle10 = replace(sac10, agent="oracle", epochs=100)  # seeds 1, 2 had just found the goal at epoch 50
-    # SAC-OraclePatch and SAC-N parked at k = 5 with every epoch kept: then does keeping them stop SAC's
-    # collapse (k = 10 seeds 1, 2 collapsed with 5 epochs kept; k = 5 collapsed in 3 of 3)?
     # SAC learned in 2 of 3 seeds at k = 10 with every epoch kept: RAVL with the smaller ensembles there.
     small = [replace(ravl10, num_critics=n, eta=1.0) for n in (3, 5)]
     return [("retain", s) for s in (ravl10, k5[1], replace(k5[2], num_critics=10, eta=0.0),
@@ -206,9 +205,9 @@ def _finished(run_dir: Path, spec: GridRunSpec) -> bool:
 def pending_report(out: str | Path) -> str:
     """The study runs a worker would still train, in the order it claims them: what a session starting
     workers is about to spend its cores on (`eor reproduce gridworld --pending`)."""
-    out = Path(out)
+    out, specs = Path(out), study_specs()
     rows = []
-    for group, spec in study_specs():
+    for group, spec in specs:
         run_dir = out / spec.run_name
         if _finished(run_dir, spec):
             continue
@@ -216,7 +215,7 @@ def pending_report(out: str | Path) -> str:
         state = "running" if claim.exists() and _alive(claim) else "waiting"
         rows.append(f"{len(rows) + 1:>3}  {group:<11} {_epochs_done(run_dir):>3}/{spec.epochs:<3} {state:<8} "
                     f"{spec.run_name}")
-    total = len(study_specs())
+    total = len(specs)
     head = f"{len(rows)} of {total} study runs not finished under {out}/ (claim order; epochs done/total):"
     return "\n".join([head, *rows]) if rows else f"all {total} study runs under {out}/ are finished"
 
