@@ -80,18 +80,18 @@ class GridRunSpec:
             tags.append((f"_a{self.alpha:g}", f" alpha={self.alpha:g} fixed"))
         if self.soft_patch:
             tags.append(("_psoft", " soft patch"))
-        if self.buffer_retain_epochs != 5:
+        if self.buffer_retain_epochs != _DEFAULTS["buffer_retain_epochs"]:
             tags.append((f"_ret{self.buffer_retain_epochs}", f" retain {self.buffer_retain_epochs}"))
-        if self.goal != (4.0, 8.0):
+        if self.goal != _DEFAULTS["goal"]:
             tags.append((f"_g{self.goal[0]:g},{self.goal[1]:g}", f" goal({self.goal[0]:g},{self.goal[1]:g})"))
         if self.bf16:
             tags.append(("_bf16", " bf16"))
         # Not varied by the study so far, but they change training: a run that varies them needs its own dir.
-        if self.layers != 3:
+        if self.layers != _DEFAULTS["layers"]:
             tags.append((f"_L{self.layers}", f" {self.layers} layers"))
-        if self.lr != 3e-4:
+        if self.lr != _DEFAULTS["lr"]:
             tags.append((f"_lr{self.lr:g}", f" lr {self.lr:g}"))
-        if self.batch_size != 256:
+        if self.batch_size != _DEFAULTS["batch_size"]:
             tags.append((f"_b{self.batch_size}", f" batch {self.batch_size}"))
         if self.patch_every:
             tags.append((f"_pe{self.patch_every}", f" patch every {self.patch_every}"))
@@ -118,9 +118,13 @@ class GridRunSpec:
         return f"{base[self.agent]} [k={self.k}]"
 
 
+# The field defaults are the study's defaults: a run away from them gets a name tag (`variant_tags`).
+_DEFAULTS = {f.name: f.default for f in fields(GridRunSpec)}
+
+
 def make_env(spec: GridRunSpec):
     kwargs = {} if spec.k in ENV_IDS else {"rollout_length": spec.k}
-    if spec.goal != (4.0, 8.0):
+    if spec.goal != _DEFAULTS["goal"]:
         kwargs["goal"] = spec.goal
     return gym.make_vec(spec.env_id, num_envs=spec.num_rollouts, vectorization_mode="vector_entry_point", **kwargs)
 
