@@ -38,9 +38,11 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
 
 from __future__ import annotations
 
+import fnmatch
 import json
 import os
 import socket
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
@@ -179,10 +181,25 @@ def group_of(run_name: str) -> str:
     return groups.get(run_name, "other")
 
 
-def run_worker(out: str | Path, device: str = "cpu") -> int:
-    """Train claimed study runs until none is left; returns how many this worker trained."""
+def select(specs: list[tuple[str, GridRunSpec]], only: Sequence[str] = ()) -> list[tuple[str, GridRunSpec]]:
+    """The (group, spec) pairs whose group or run name matches any of the shell patterns in `only` (all of
+    them when `only` is empty), in study order: `--only 'alpha' --only '*_ret50'` runs just those."""
+    if not only:
+        return specs
+    picked = [(g, s) for g, s in specs if any(fnmatch.fnmatchcase(g, p) or fnmatch.fnmatchcase(s.run_name, p)
+                                              for p in only)]
+    if not picked:
+        groups = sorted({g for g, _ in specs})
+        raise ValueError(f"--only {' '.join(only)} matches no study run (groups: {', '.join(groups)}; or a "
+                         f"run-name pattern such as 'ravl_k10_*_ret50')")
+    return picked
+
+
+def run_worker(out: str | Path, device: str = "cpu", only: Sequence[str] = ()) -> int:
+    """Train claimed study runs (those matching `only`, see `select`) until none is left; returns how many
+    this worker trained."""
     out = Path(out)
-    specs = [s for _, s in study_specs()]  # the seed-0 main-k5 runs are the demo's (`make demo`)
+    specs = [s for _, s in select(study_specs(), only)]  # the seed-0 main-k5 runs are the demo's (`make demo`)
     done = 0
     while (spec := claim_next(out, specs)) is not None:
         try:
@@ -202,10 +219,10 @@ def _finished(run_dir: Path, spec: GridRunSpec) -> bool:
     return (run_dir / "history.pt").is_file() and _epochs_done(run_dir) >= spec.epochs
 
 
-def pending_report(out: str | Path) -> str:
-    """The study runs a worker would still train, in the order it claims them: what a session starting
-    workers is about to spend its cores on (`eor reproduce gridworld --pending`)."""
-    out, specs = Path(out), study_specs()
+def pending_report(out: str | Path, only: Sequence[str] = ()) -> str:
+    """The study runs a worker would still train (those matching `only`, see `select`), in the order it
+    claims them: what a session starting workers is about to spend its cores on (`--pending`)."""
+    out, specs = Path(out), select(study_specs(), only)
     rows = []
     for group, spec in specs:
         run_dir = out / spec.run_name

@@ -152,7 +152,7 @@ def run_study(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     print(f"eor reproduce gridworld --preset study: {args.jobs} worker(s) into {out}/ (see agents/gridworld_study.py)")
     with mp.get_context("spawn").Pool(args.jobs) as pool:
-        trained = pool.map(_study_worker, [(out, args.device)] * args.jobs, chunksize=1)
+        trained = pool.map(_study_worker, [(out, args.device, args.only)] * args.jobs, chunksize=1)
     print(f"trained {sum(trained)} run(s) in this call\n")
     print(summarize(out))
     return 0
@@ -167,10 +167,19 @@ def reproduce_gridworld(args) -> int:
     if args.summarize:
         print(summarize(out))
         return 0
+    if args.only:
+        if not (args.pending or args.preset == "study"):
+            raise SystemExit("--only selects runs of --preset study (or of --pending)")
+        from .gridworld_study import select, study_specs
+
+        try:
+            select(study_specs(), args.only)  # a pattern matching nothing: say so before starting workers
+        except ValueError as e:
+            raise SystemExit(f"error: {e}") from None
     if args.pending:
         from .gridworld_study import pending_report
 
-        print(pending_report(out))
+        print(pending_report(out, args.only))
         return 0
     if args.probe:
         from .gridworld_probe import probe_report
@@ -241,6 +250,9 @@ def add_parser(subparsers, command: str) -> None:
     p.add_argument("--pending", action="store_true",
                    help="only list the --preset study runs not yet finished under --out, in the order workers "
                         "take them")
+    p.add_argument("--only", action="append", default=[], metavar="PATTERN",
+                   help="with --preset study or --pending: only the study runs whose group or run name matches "
+                        "this shell pattern (repeatable), e.g. --only alpha --only 'ravl_k10_*_ret50'")
     p.add_argument("--probe", nargs="+", metavar="RUN_DIR", default=None,
                    help="only print what each run's critic believes from the start to the goal, against the "
                         "true values (agents.gridworld_probe)")

@@ -12,7 +12,7 @@ import pytest
 
 from agents.gridworld import GridRunSpec
 from agents.gridworld_diagnostics import normalized_score
-from agents.gridworld_study import MAIN, claim_next, group_of, pending_report, release, study_specs
+from agents.gridworld_study import MAIN, claim_next, group_of, pending_report, release, select, study_specs
 from agents.reproduce import build_specs
 from eor_envs.cli import build_parser
 from eor_envs.gridworld.core import GridWorldParams, optimal_actions, sample_starts
@@ -116,6 +116,33 @@ def test_pending_lists_unfinished_study_runs_in_claim_order(tmp_path):
     assert lines[0].startswith(f"{len(specs) - 1} of {len(specs)} ")
     assert all(not line.endswith(first.run_name) for line in lines)
     assert lines[1].endswith(second.run_name) and f"2/{second.epochs}" in lines[1] and "running" in lines[1]
+
+
+def test_only_selects_by_group_or_run_name_pattern_in_study_order(tmp_path):
+    specs = study_specs()
+    alpha = [s for g, s in specs if g == "alpha"]
+    ret50 = [s for _, s in specs if s.run_name.endswith("_ret50")]
+    assert alpha and ret50
+    assert [s for _, s in select(specs, ["alpha"])] == alpha
+    both = [s for _, s in select(specs, ["alpha", "*_ret50"])]
+    assert both == [s for _, s in specs if s in alpha or s in ret50]  # study order, each once
+    assert select(specs, []) == specs
+    with pytest.raises(ValueError, match="matches no study run"):
+        select(specs, ["no-such-group"])
+    lines = pending_report(tmp_path, ["alpha"]).splitlines()
+    assert lines[0].startswith(f"{len(alpha)} of {len(alpha)} ")
+    assert [line.split()[-1] for line in lines[1:]] == [s.run_name for s in alpha]
+
+
+def test_only_is_refused_outside_the_study_and_when_it_matches_nothing(tmp_path):
+    for argv, message in ((["--only", "alpha"], "--only selects runs of --preset study"),
+                          (["--pending", "--only", "nope"], "matches no study run"),
+                          (["--preset", "study", "--only", "nope"], "matches no study run")):
+        argv = ["reproduce", "gridworld", "--out", str(tmp_path), *argv]
+        args = build_parser(argv).parse_args(argv)
+        with pytest.raises(SystemExit, match=message):
+            args.func(args)
+    assert not any(tmp_path.iterdir())  # refused before any worker started
 
 
 @pytest.mark.parametrize("goal", [(4.0, 8.0), (2.0, 4.0)])
