@@ -6,6 +6,9 @@ deterministic policy's, one step towards g `clip(g - s, -1, 1)`, and standing st
 critics' min_j Q_j(s, a) (the value the actor maximises) and the true Q^pi(s, a) of the current
 deterministic policy (Monte Carlo in the true dynamics, tail below 0.01). A critic that ranks the
 goal below the start, or gives every action the same value, explains a policy that stops moving;
+the coherence row |mean_j u_j| of the critics' unit action-gradients u_j = grad_a Q_j / |grad_a Q_j| at the
+policy's action (1: all critics agree which way is up; 0: they cancel, EDAC's diversity floor, where the min
+over critics is highest at the current action and the actor has no direction to move in);
 the per-epoch diagnostics (`agents.gridworld_diagnostics`) measure errors at buffer states only.
 It reads the run's last checkpoint (`checkpoint.pt`, written every 5 epochs).
 """
@@ -16,6 +19,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from eor_envs.gridworld.core import GridWorldParams
 from eor_envs.gridworld.values import policy_q_value
@@ -53,7 +57,18 @@ def probe(agent: SAC, params: GridWorldParams, fractions=FRACTIONS) -> dict[str,
         out[f"{name}/action"] = act
         out[f"{name}/critic"] = agent.q_values(pts, act).min(axis=0)
         out[f"{name}/true"] = policy_q_value(agent.act, pts, act, params, tail_tol=0.01)
+    out["coherence"] = gradient_coherence(agent, pts, out["policy/action"])
     return out
+
+
+def gradient_coherence(agent: SAC, obs: np.ndarray, act: np.ndarray) -> np.ndarray:
+    """|mean_j u_j| [P] for the critics' unit action-gradients u_j at (obs, act) (1 for a single critic)."""
+    o = torch.as_tensor(obs, dtype=torch.float32, device=agent.device)
+    a = torch.as_tensor(act, dtype=torch.float32, device=agent.device)
+    a = a.unsqueeze(0).expand(agent.config.num_critics, -1, -1).clone().requires_grad_(True)
+    grads, = torch.autograd.grad(agent.critic(o, a).sum(), a)  # [N, P, A]: member j only sees its copy
+    unit = grads / grads.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+    return unit.mean(dim=0).norm(dim=-1).detach().cpu().numpy()
 
 
 def probe_report(run_dir: str | Path) -> str:
@@ -68,6 +83,7 @@ def probe_report(run_dir: str | Path) -> str:
     for name in ("policy", "toward goal", "stay"):
         cells = [f"{c:.1f} / {t:.1f}" for c, t in zip(res[f"{name}/critic"], res[f"{name}/true"], strict=True)]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines.append("| coherence | " + " | ".join(f"{c:.2f}" for c in res["coherence"]) + " |")
     acts = ", ".join(f"({a:+.2f}, {b:+.2f})" for a, b in res["policy/action"])
     lines.append(f"\npolicy actions at those points: {acts}")
     return "\n".join(lines)

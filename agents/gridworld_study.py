@@ -26,6 +26,8 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
   alpha       alpha fixed at 0.1 instead of auto-tuned (`fixed_alpha_specs`): SAC-OraclePatch (plain and
               soft patch), SAC-N (N = 10) and RAVL (N = 10, eta = 1) at k = 10 (50 epochs) and k = 5
               (30-40 epochs), then SAC; SAC-OraclePatch with the soft patch and auto alpha; seed 0.
+              Then (`alpha_followup_specs`, k = 10, alpha 0.1): RAVL N = 10 with eta = 0.01, SAC-N seeds 1, 2,
+              RAVL N = 5 (eta = 1), N = 10 eta = 0.1, N = 3 (eta = 1).
   retain      every epoch's rollouts kept (retain 50 = the run length, not 5) at k = 10: SAC-OraclePatch,
               RAVL (N = 10, eta = 1), SAC-N (N = 10), SAC; seeds 1, 2 of OraclePatch, SAC-N and RAVL
               (`retain_specs`); then (`retain_followup_specs`) RAVL (N = 10, eta = 0.1) at k = 10; at k = 5
@@ -118,6 +120,18 @@ def retain_followup_specs() -> list[tuple[str, GridRunSpec]]:
                                      replace(k5[2], num_critics=10))]
 
 
+def alpha_followup_specs(alpha: float = 0.1) -> list[tuple[str, GridRunSpec]]:
+    """With alpha fixed at 0.1 at k = 10, SAC-N (N = 10, eta = 0) learned (score ~97 from epoch ~13, bounded)
+    while RAVL (N = 10, eta = 1) stayed at mu0 with a critic flat in states and actions (min-Q 9.4 everywhere
+    on the probe, true 0-54): exploration is not what the diversity term lacks. Rewards here are <= 1 per step
+    and TD errors near mu0 ~0, so eta = 1 outweighs the TD loss far more than on MuJoCo's rewards: is a
+    smaller eta RAVL that learns? Does fixed alpha stop the small ensembles' collapse? SAC-N's other seeds."""
+    k10 = replace(_RAVL, k=10, epochs=50, alpha=alpha, num_critics=10)
+    return [("alpha", s) for s in (replace(k10, eta=0.01), replace(k10, eta=0.0, seed=1),
+                                    replace(k10, eta=0.0, seed=2), replace(k10, num_critics=5),
+                                    replace(k10, eta=0.1), replace(k10, num_critics=3))]
+
+
 def study_specs() -> list[tuple[str, GridRunSpec]]:
     """(group, spec) in run order: the first seed of every group before the later seeds."""
     out: list[tuple[str, GridRunSpec]] = []
@@ -171,6 +185,7 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     out += [("k10", replace(k10, num_critics=5, seed=seed)) for seed in (2, 0)]
     out += mid[2:]
     out += [("factors", replace(_SAC, hidden=256, epochs=20))]  # ~4x the cost of a width-64 epoch
+    out += alpha_followup_specs()
     return out
 
 

@@ -41,3 +41,25 @@ def test_probe_reports_critic_and_true_values_of_a_run(tmp_path, capsys):
     assert "toward goal" in capsys.readouterr().out
     with pytest.raises(FileNotFoundError, match="spec.json"):
         load_run_agent(tmp_path)
+
+
+def test_gradient_coherence_is_one_for_identical_critics_and_zero_for_opposed_ones():
+    import torch
+
+    from agents.gridworld_probe import gradient_coherence
+    from agents.sac import SAC, SACConfig
+
+    agent = SAC(SACConfig(obs_dim=2, act_dim=2, num_critics=2, hidden=16), seed=3)
+    obs = np.random.default_rng(0).uniform(-3, 3, (7, 2))
+    act = np.random.default_rng(1).uniform(-1, 1, (7, 2))
+    assert (gradient_coherence(agent, obs, act) < 0.999).any()  # independent initialisations disagree
+    with torch.no_grad():
+        for layer in agent.critic.net:
+            if hasattr(layer, "weight"):
+                layer.weight[1] = layer.weight[0]
+                layer.bias[1] = layer.bias[0]
+    np.testing.assert_allclose(gradient_coherence(agent, obs, act), 1.0, atol=1e-6)
+    with torch.no_grad():  # Q_1 = -Q_0: every action-gradient exactly cancels its partner's
+        agent.critic.net[-1].weight[1] *= -1
+        agent.critic.net[-1].bias[1] *= -1
+    np.testing.assert_allclose(gradient_coherence(agent, obs, act), 0.0, atol=1e-6)
