@@ -141,6 +141,25 @@ def summarize(root: Path) -> str:
     return "\n".join(f"#### {g}\n\n{results_table(rs)[1]}" for g, rs in sorted(groups.items()))
 
 
+ARCHIVED = ("spec.json", "metrics.csv", "history.pt", "policy.pt")  # ~150 KB a run at width 64
+
+
+def archive_runs(src: Path, dst: Path) -> list[str]:
+    """Copy what `--summarize`, the figures and `eor evaluate` need of every run under `src` (not the
+    checkpoint, which holds the whole buffer) to `dst/<run>/`, each file written atomically; returns the
+    runs copied. `results/gridworld/` in the repository is such an archive: run directories are
+    git-ignored, so without it a fresh checkout would lose every measured number behind the docs' tables."""
+    from eor_envs.atomic import atomic_write_bytes
+
+    copied = []
+    for d in sorted(p for p in Path(src).iterdir() if (p / "metrics.csv").is_file() and (p / "spec.json").is_file()):
+        for name in ARCHIVED:
+            if (d / name).is_file():
+                atomic_write_bytes(Path(dst) / d.name / name, (d / name).read_bytes())
+        copied.append(d.name)
+    return copied
+
+
 def _study_worker(job) -> int:
     from .gridworld_study import run_worker
 
@@ -166,6 +185,10 @@ def reproduce_gridworld(args) -> int:
     out = Path(args.out)
     if args.summarize:
         print(summarize(out))
+        return 0
+    if args.archive:
+        runs = archive_runs(out, Path(args.archive))
+        print(f"archived {len(runs)} run(s) from {out}/ into {args.archive}/ ({', '.join(ARCHIVED)})")
         return 0
     if args.only:
         if not (args.pending or args.preset == "study"):
@@ -250,6 +273,9 @@ def add_parser(subparsers, command: str) -> None:
     p.add_argument("--pending", action="store_true",
                    help="only list the --preset study runs not yet finished under --out, in the order workers "
                         "take them")
+    p.add_argument("--archive", metavar="DIR", default=None,
+                   help="only copy every run's spec, metrics, history and final policy (not its checkpoint) "
+                        "from --out into DIR, e.g. results/gridworld (then --summarize --out DIR works there)")
     p.add_argument("--only", action="append", default=[], metavar="PATTERN",
                    help="with --preset study or --pending: only the study runs whose group or run name matches "
                         "this shell pattern (repeatable), e.g. --only alpha --only 'ravl_k10_*_ret50'")

@@ -63,3 +63,18 @@ def test_gradient_coherence_is_one_for_identical_critics_and_zero_for_opposed_on
         agent.critic.net[-1].weight[1] *= -1
         agent.critic.net[-1].bias[1] *= -1
     np.testing.assert_allclose(gradient_coherence(agent, obs, act), 0.0, atol=1e-6)
+
+
+def test_archive_keeps_what_summarize_and_evaluate_need_without_the_checkpoint(tmp_path, capsys):
+    from agents.gridworld import GridRunSpec, run_gridworld
+    from agents.reproduce import summarize
+
+    runs, archive = tmp_path / "runs", tmp_path / "results"
+    run = run_gridworld(GridRunSpec(epochs=1, num_rollouts=32, updates_per_epoch=2, diag_every=1), runs)
+    (runs / "not-a-run").mkdir()  # ignored: no metrics.csv
+    assert main(["reproduce", "gridworld", "--out", str(runs), "--archive", str(archive)]) == 0
+    assert "archived 1 run(s)" in capsys.readouterr().out
+    kept = archive / run.name
+    assert sorted(p.name for p in kept.iterdir()) == ["history.pt", "metrics.csv", "policy.pt", "spec.json"]
+    assert (kept / "metrics.csv").read_bytes() == (run / "metrics.csv").read_bytes()
+    assert summarize(archive) == summarize(runs)
