@@ -27,7 +27,7 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               soft patch), SAC-N (N = 10) and RAVL (N = 10, eta = 1) at k = 10 (50 epochs) and k = 5
               (30-40 epochs), then SAC; SAC-OraclePatch with the soft patch and auto alpha; seed 0.
               Then (`alpha_followup_specs`, k = 10, alpha 0.1): RAVL N = 10 with eta = 0.01, SAC-N seeds 1, 2,
-              RAVL N = 5 (eta = 1), N = 10 eta = 0.1, N = 3 (eta = 1).
+              RAVL N = 5 and N = 3 (eta = 1), N = 10 with eta = 0.001 and 0.1.
   retain      every epoch's rollouts kept (retain 50 = the run length, not 5) at k = 10: SAC-OraclePatch,
               RAVL (N = 10, eta = 1), SAC-N (N = 10), SAC; seeds 1, 2 of OraclePatch, SAC-N and RAVL
               (`retain_specs`); then (`retain_followup_specs`) RAVL (N = 10, eta = 0.1) at k = 10; at k = 5
@@ -127,9 +127,11 @@ def alpha_followup_specs(alpha: float = 0.1) -> list[tuple[str, GridRunSpec]]:
     and TD errors near mu0 ~0, so eta = 1 outweighs the TD loss far more than on MuJoCo's rewards: is a
     smaller eta RAVL that learns? Does fixed alpha stop the small ensembles' collapse? SAC-N's other seeds."""
     k10 = replace(_RAVL, k=10, epochs=50, alpha=alpha, num_critics=10)
+    # eta = 0.01 sat near the diversity floor from epoch 1 too (cosines are scale-free: where Q barely depends
+    # on the action, cancelling the critics' action-gradients costs no TD error): then eta = 0.001.
     return [("alpha", s) for s in (replace(k10, eta=0.01), replace(k10, eta=0.0, seed=1),
                                     replace(k10, eta=0.0, seed=2), replace(k10, num_critics=5),
-                                    replace(k10, eta=0.1), replace(k10, num_critics=3))]
+                                    replace(k10, num_critics=3), replace(k10, eta=0.001), replace(k10, eta=0.1))]
 
 
 def study_specs() -> list[tuple[str, GridRunSpec]]:
