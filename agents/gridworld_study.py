@@ -35,7 +35,8 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               with all 40 epochs kept SAC-OraclePatch, SAC-N (N = 10), SAC, RAVL (N = 3, eta = 1);
               SAC seeds 1, 2 at k = 10; RAVL with N = 3 and 5 (eta = 1) at k = 10; SAC-OraclePatch seeds 1, 2
               continued to 100 epochs (last 50 kept); after RAVL (N = 10, eta = 1) seeds 1, 2:
-              SAC-OraclePatch with the patch refreshed every 250 updates, RAVL (N = 10, eta = 1) at k = 5.
+              SAC-OraclePatch with the patch refreshed every 250 updates (100 epochs: it first reached the goal at
+              epoch 44), RAVL (N = 10, eta = 1) at k = 5.
   paper       runs of `--preset paper` (k = 10, width 256, 150 epochs): SAC, then SAC-OraclePatch; seed 0.
 """
 
@@ -117,7 +118,7 @@ def retain_followup_specs() -> list[tuple[str, GridRunSpec]]:
                                      replace(oracle10, seed=1), replace(oracle10, seed=2),
                                      # SAC-OraclePatch alternated goal / overshoot every other epoch (3 seeds,
                                      # to epoch 100): is it the patch's once-per-epoch staleness?
-                                     replace(oracle10, epochs=50, patch_every=250),
+                                     replace(oracle10, patch_every=250),
                                      replace(k5[2], num_critics=10))]
 
 
