@@ -26,7 +26,8 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
   alpha       alpha fixed at 0.1 instead of auto-tuned (`fixed_alpha_specs`): SAC-OraclePatch (plain and
               soft patch), SAC-N (N = 10) and RAVL (N = 10, eta = 1) at k = 10 (50 epochs) and k = 5
               (30-40 epochs), then SAC; SAC-OraclePatch with the soft patch and auto alpha; seed 0.
-              Then (`alpha_followup_specs`, k = 10, alpha 0.1): RAVL N = 10 with eta = 0.01, SAC-N seeds 1, 2,
+              Then (`alpha_followup_specs`, k = 10, alpha 0.1): RAVL N = 10 with eta = 0.01, SAC seeds 1, 2 at
+              k = 10 and k = 5, SAC-N seeds 1, 2,
               RAVL N = 5 and N = 3 (eta = 1), N = 10 with eta = 0.001 and 0.1, RAVL N = 10 eta = 1 seeds 1, 2,
               SAC-N (N = 10) at k = 5 (40 epochs).
   retain      every epoch's rollouts kept (retain 50 = the run length, not 5) at k = 10: SAC-OraclePatch,
@@ -131,7 +132,10 @@ def alpha_followup_specs(alpha: float = 0.1) -> list[tuple[str, GridRunSpec]]:
     k10 = replace(_RAVL, k=10, epochs=50, alpha=alpha, num_critics=10)
     # eta = 0.01 sat near the diversity floor from epoch 1 too (cosines are scale-free: where Q barely depends
     # on the action, cancelling the critics' action-gradients costs no TD error): then eta = 0.001.
-    return [("alpha", s) for s in (replace(k10, eta=0.01), replace(k10, eta=0.0, seed=1),
+    # Plain SAC with alpha 0.1 learned at k = 10 and did not collapse at k = 5 (seed 0 each; with auto alpha seed 0
+    # learned at k = 10 and collapsed at k = 5): is the collapse tied to alpha falling to ~0? Their seeds 1, 2.
+    sac = [replace(_SAC, k=k, epochs=e, alpha=alpha, seed=seed) for k, e in ((10, 50), (5, 40)) for seed in (1, 2)]
+    return [("alpha", s) for s in (replace(k10, eta=0.01), *sac, replace(k10, eta=0.0, seed=1),
                                     replace(k10, eta=0.0, seed=2), replace(k10, num_critics=5),
                                     replace(k10, num_critics=3), replace(k10, eta=0.001), replace(k10, eta=0.1),
                                     # SAC-N learned in 3 of 3 seeds: RAVL eta = 1's other seeds; SAC-N at k = 5
