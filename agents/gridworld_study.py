@@ -27,9 +27,9 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               soft patch), SAC-N (N = 10) and RAVL (N = 10, eta = 1) at k = 10 (50 epochs) and k = 5
               (30-40 epochs), then SAC; SAC-OraclePatch with the soft patch and auto alpha; seed 0.
               Then (`alpha_followup_specs`, k = 10, alpha 0.1): RAVL N = 10 with eta = 0.01, SAC seeds 1, 2 at
-              k = 10 and k = 5, SAC-N seeds 1, 2,
-              RAVL N = 5 and N = 3 (eta = 1), N = 10 with eta = 0.001 and 0.1, RAVL N = 10 eta = 1 seeds 1, 2,
-              SAC-N (N = 10) at k = 5 (40 epochs).
+              k = 10 and k = 5, SAC-N seeds 1, 2, RAVL N = 5 and N = 3 (eta = 1), N = 10 with eta = 0.001
+              (seeds 0-2), SAC-N and RAVL N = 10 eta = 0.001 at k = 5 (40 epochs), eta = 0.1, RAVL N = 10
+              eta = 1 seeds 1, 2.
   retain      every epoch's rollouts kept (retain 50 = the run length, not 5) at k = 10: SAC-OraclePatch,
               RAVL (N = 10, eta = 1), SAC-N (N = 10), SAC; seeds 1, 2 of OraclePatch, SAC-N and RAVL
               (`retain_specs`); then (`retain_followup_specs`) RAVL (N = 10, eta = 0.1) at k = 10; at k = 5
@@ -135,12 +135,14 @@ def alpha_followup_specs(alpha: float = 0.1) -> list[tuple[str, GridRunSpec]]:
     # Plain SAC with alpha 0.1 learned at k = 10 and did not collapse at k = 5 (seed 0 each; with auto alpha seed 0
     # learned at k = 10 and collapsed at k = 5): is the collapse tied to alpha falling to ~0? Their seeds 1, 2.
     sac = [replace(_SAC, k=k, epochs=e, alpha=alpha, seed=seed) for k, e in ((10, 50), (5, 40)) for seed in (1, 2)]
+    # RAVL with eta = 0.001 learned (seed 0): its seeds 1, 2; and at k = 5, where SAC seed 1 collapsed with alpha 0.1.
+    small_eta = replace(k10, eta=0.001)
+    k5 = replace(_RAVL, num_critics=10, alpha=alpha)
     return [("alpha", s) for s in (replace(k10, eta=0.01), *sac, replace(k10, eta=0.0, seed=1),
                                     replace(k10, eta=0.0, seed=2), replace(k10, num_critics=5),
-                                    replace(k10, num_critics=3), replace(k10, eta=0.001), replace(k10, eta=0.1),
-                                    # SAC-N learned in 3 of 3 seeds: RAVL eta = 1's other seeds; SAC-N at k = 5
-                                    replace(k10, seed=1), replace(k10, seed=2),
-                                    replace(_RAVL, num_critics=10, eta=0.0, alpha=alpha))]
+                                    replace(k10, num_critics=3), small_eta, replace(small_eta, seed=1),
+                                    replace(small_eta, seed=2), replace(k5, eta=0.0), replace(k5, eta=0.001),
+                                    replace(k10, eta=0.1), replace(k10, seed=1), replace(k10, seed=2))]
 
 
 def study_specs() -> list[tuple[str, GridRunSpec]]:
