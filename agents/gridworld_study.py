@@ -29,7 +29,7 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               Then (`alpha_followup_specs`, k = 10, alpha 0.1): RAVL N = 10 with eta = 0.01, SAC seeds 1, 2 at
               k = 10 and k = 5, SAC-N seeds 1, 2, RAVL N = 5 and N = 3 (eta = 1), N = 10 with eta = 0.001
               (seeds 0-2), SAC-N and RAVL N = 10 eta = 0.001 at k = 5 (40 epochs), eta = 0.1, RAVL N = 10
-              eta = 1 seeds 1, 2, SAC-OraclePatch at k = 5.
+              eta = 1 seeds 1, 2, SAC-OraclePatch at k = 5; SAC seeds 1, 2 at k = 10 with alpha 0.01.
   retain      every epoch's rollouts kept (retain 50 = the run length, not 5) at k = 10: SAC-OraclePatch,
               RAVL (N = 10, eta = 1), SAC-N (N = 10), SAC; seeds 1, 2 of OraclePatch, SAC-N and RAVL
               (`retain_specs`); then (`retain_followup_specs`) RAVL (N = 10, eta = 0.1) at k = 10; at k = 5
@@ -143,7 +143,9 @@ def alpha_followup_specs(alpha: float = 0.1) -> list[tuple[str, GridRunSpec]]:
                                     replace(k10, num_critics=3), small_eta, replace(small_eta, seed=1),
                                     replace(small_eta, seed=2), replace(k5, eta=0.0), replace(k5, eta=0.001),
                                     replace(k10, eta=0.1), replace(k10, seed=1), replace(k10, seed=2),
-                                    replace(_ORACLE, alpha=alpha))]  # the patch where SAC seed 1 collapsed
+                                    replace(_ORACLE, alpha=alpha),  # the patch where SAC seed 1 collapsed
+                                    # SAC seeds 1, 2 at k = 10 collapsed with auto alpha, learned with 0.1: and 0.01?
+                                    *(replace(_SAC, k=10, epochs=50, alpha=alpha / 10, seed=sd) for sd in (1, 2)))]
 
 
 def study_specs() -> list[tuple[str, GridRunSpec]]:
