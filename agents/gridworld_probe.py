@@ -8,7 +8,7 @@ deterministic policy (Monte Carlo in the true dynamics, tail below 0.01). A crit
 goal below the start, or gives every action the same value, explains a policy that stops moving;
 the coherence row |mean_j u_j| of the critics' unit action-gradients u_j = grad_a Q_j / |grad_a Q_j| at the
 policy's action (1: all critics agree which way is up; 0: they cancel, EDAC's diversity floor, where the min
-over critics is highest at the current action and the actor has no direction to move in);
+over critics has no consistent direction of ascent and the actor no direction to move in);
 the per-epoch diagnostics (`agents.gridworld_diagnostics`) measure errors at buffer states only.
 It reads the run's last checkpoint (`checkpoint.pt`, written every 5 epochs).
 """
