@@ -26,7 +26,7 @@ from eor_envs.gridworld.values import policy_q_value
 
 from .common.checkpoint import load_checkpoint
 from .gridworld import GridRunSpec
-from .sac import SAC, SACConfig
+from .sac import SAC, SACConfig, critic_action_gradients
 
 FRACTIONS = (0.0, 0.25, 0.5, 0.75, 1.0)
 
@@ -65,8 +65,7 @@ def gradient_coherence(agent: SAC, obs: np.ndarray, act: np.ndarray) -> np.ndarr
     """|mean_j u_j| [P] for the critics' unit action-gradients u_j at (obs, act) (1 for a single critic)."""
     o = torch.as_tensor(obs, dtype=torch.float32, device=agent.device)
     a = torch.as_tensor(act, dtype=torch.float32, device=agent.device)
-    a = a.unsqueeze(0).expand(agent.config.num_critics, -1, -1).clone().requires_grad_(True)
-    grads, = torch.autograd.grad(agent.critic(o, a).sum(), a)  # [N, P, A]: member j only sees its copy
+    _, grads = critic_action_gradients(agent.critic, o, a)  # [N, P, A]
     unit = grads / grads.norm(dim=-1, keepdim=True).clamp_min(1e-12)
     return unit.mean(dim=0).norm(dim=-1).detach().cpu().numpy()
 

@@ -79,6 +79,16 @@ def diversity_term(grads: torch.Tensor) -> torch.Tensor:
     return off_diag.mean() / (n - 1)
 
 
+def critic_action_gradients(critic: nn.Module, obs: torch.Tensor, act: torch.Tensor,
+                            create_graph: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+    """(q [N, B], grad_a Q_j [N, B, A]) at obs [B, o], act [B, A]: each member gets its own copy of the actions,
+    so member j's gradient is its own (the diversity term trains through it with `create_graph`)."""
+    a = act.unsqueeze(0).expand(critic.num_critics, -1, -1).clone().requires_grad_(True)
+    q = critic(obs, a).float()
+    grads, = torch.autograd.grad(q.sum(), a, create_graph=create_graph)
+    return q, grads
+
+
 class SAC:
     """SAC / SAC-N / EDAC learner. `update(batch) -> metrics`; `act(obs) -> actions`."""
 
@@ -129,9 +139,7 @@ class SAC:
         # Critic: sum over members of the mean squared TD error, plus eta * diversity.
         with self._autocast():
             if c.eta > 0:
-                act = batch["act"].unsqueeze(0).expand(c.num_critics, -1, -1).clone().requires_grad_(True)
-                q = self.critic(batch["obs"], act).float()
-                grads, = torch.autograd.grad(q.sum(), act, create_graph=True)  # member i only sees its copy
+                q, grads = critic_action_gradients(self.critic, batch["obs"], batch["act"], create_graph=True)
                 div = diversity_term(grads.float())
             else:
                 q = self.critic(batch["obs"], batch["act"]).float()
