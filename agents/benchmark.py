@@ -9,12 +9,18 @@ both agree, 1.259 GFLOP, on the update without the diversity term).
 (3 x 256, batch 256, as CORL's EDAC); tests/benchmarks/test_agent_updates.py times
 the same updates with pytest-benchmark. The target is stated against the burst peak; the sustained
 matmul rate over the same seconds is printed beside it, since a shared VM rarely keeps its burst up.
+`python -m agents.benchmark --corl PATH/TO/CORL/algorithms/offline/edac.py` times CORL's EDAC update beside
+ours (CORL is not a dependency: point at a checkout of github.com/corl-team/CORL).
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
+import sys
 import time
+from pathlib import Path
+from unittest import mock
 
 import torch
 from torch.profiler import ProfilerActivity, profile
@@ -26,12 +32,50 @@ def make_agent_and_batch(num_critics: int, eta: float, obs_dim: int = 17, act_di
                          layers: int = 3, batch_size: int = 256, device: str = "cpu", bf16: bool = False):
     cfg = SACConfig(obs_dim=obs_dim, act_dim=act_dim, num_critics=num_critics, eta=eta, hidden=hidden,
                     layers=layers, batch_size=batch_size, device=device, autocast_bf16=bf16)
-    agent = SAC(cfg, seed=0)
+    return SAC(cfg, seed=0), make_batch(obs_dim, act_dim, batch_size, device)
+
+
+def make_batch(obs_dim: int = 17, act_dim: int = 6, batch_size: int = 256, device: str = "cpu") -> dict:
+    """A fixed random batch (seed 0): the values do not change the cost of an update."""
     g = torch.Generator().manual_seed(0)
     batch = {"obs": torch.randn(batch_size, obs_dim, generator=g), "act": torch.rand(batch_size, act_dim, generator=g),
              "rew": torch.rand(batch_size, generator=g), "next_obs": torch.randn(batch_size, obs_dim, generator=g),
              "done": torch.zeros(batch_size)}
-    return agent, {k: v.to(device) for k, v in batch.items()}
+    return {k: v.to(device) for k, v in batch.items()}
+
+
+# CORL's edac.py imports these at module level for its training script only; the update never touches them.
+_CORL_TRAINING_IMPORTS = ("d4rl", "gym", "pyrallis", "wandb")
+
+
+def load_corl_edac(path: str | Path):
+    """CORL's `algorithms/offline/edac.py` (github.com/corl-team/CORL, not a dependency and not copied here)
+    imported from `path` with its training-only imports stubbed, so its `EDAC.update` can be timed beside ours."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"CORL edac.py not found at {path} (set EOR_CORL_EDAC / --corl to the file)")
+    stubs = {name: mock.MagicMock(name=name) for name in _CORL_TRAINING_IMPORTS}
+    spec = importlib.util.spec_from_file_location("corl_edac", path)
+    module = importlib.util.module_from_spec(spec)
+    with mock.patch.dict(sys.modules, stubs):
+        spec.loader.exec_module(module)
+    for name in ("Actor", "VectorizedCritic", "EDAC"):
+        if not hasattr(module, name):
+            raise AttributeError(f"{path} has no {name}: not CORL's edac.py?")
+    return module
+
+
+def make_corl_agent_and_batch(corl, num_critics: int, eta: float, obs_dim: int = 17, act_dim: int = 6,
+                              hidden: int = 256, batch_size: int = 256):
+    """CORL's EDAC as its `train` builds it (Adam, lr 3e-4, 3 hidden layers) and a batch in its list layout."""
+    torch.manual_seed(0)
+    actor = corl.Actor(obs_dim, act_dim, hidden)
+    critic = corl.VectorizedCritic(obs_dim, act_dim, hidden, num_critics)
+    trainer = corl.EDAC(actor, torch.optim.Adam(actor.parameters(), lr=3e-4), critic,
+                        torch.optim.Adam(critic.parameters(), lr=3e-4), eta=eta)
+    b = make_batch(obs_dim, act_dim, batch_size)  # the same batch as ours, in CORL's list layout
+    batch = [b["obs"], b["act"], b["rew"][:, None], b["next_obs"], b["done"][:, None]]
+    return trainer, batch
 
 
 def update_flops(agent: SAC, batch) -> int:
@@ -72,13 +116,29 @@ def matmul_sustained_gflops(n: int = 1024, seconds: float = 2.0, device: str = "
     return 2 * n**3 * count / (time.perf_counter() - t0) / 1e9
 
 
-def updates_per_second(agent: SAC, batch, seconds: float = 2.0) -> float:
+def interleaved_medians(updates: dict, rounds: int = 5, per_round: int = 3) -> dict[str, float]:
+    """Median seconds per call of each `name -> (update, batch)`, timed in alternating rounds so that every
+    contender sees the same machine: on this shared VM the speed drifts by tens of percent within minutes,
+    so a ratio of two timings taken one after the other is not a measurement."""
+    times: dict[str, list[float]] = {name: [] for name in updates}
+    for fn, batch in updates.values():
+        fn(batch)  # warm-up
+    for _ in range(rounds):
+        for name, (fn, batch) in updates.items():
+            t0 = time.perf_counter()
+            for _ in range(per_round):
+                fn(batch)
+            times[name].append((time.perf_counter() - t0) / per_round)
+    return {name: sorted(ts)[len(ts) // 2] for name, ts in times.items()}
+
+
+def updates_per_second(agent, batch, seconds: float = 2.0) -> float:
     agent.update(batch)
     n, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < seconds:
         agent.update(batch)
         n += 1
-    if agent.device.type == "cuda":
+    if str(agent.device).startswith("cuda"):
         torch.cuda.synchronize()
     return n / (time.perf_counter() - t0)
 
@@ -90,7 +150,11 @@ def main(argv=None) -> int:
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--device", default="cpu")
     p.add_argument("--bf16", action="store_true")
+    p.add_argument("--corl", metavar="EDAC_PY", help="CORL's algorithms/offline/edac.py: time its EDAC.update "
+                   "(eta = 1) beside ours in alternating rounds and print the ratio")
     args = p.parse_args(argv)
+    if args.corl:
+        return compare_with_corl(args.corl, args.critics, args.threads)
     torch.set_num_threads(args.threads)
     peak = matmul_peak_gflops(device=args.device)
     sustained = matmul_sustained_gflops(seconds=args.seconds, device=args.device)
@@ -104,6 +168,20 @@ def main(argv=None) -> int:
             ups = updates_per_second(agent, batch, args.seconds)
             print(f"| {n} | {eta:g} | {ups:.1f} | {flops / 1e9:.3f} | {ups * flops / 1e9:.1f} | "
                   f"{100 * ups * flops / 1e9 / peak:.0f} % | {100 * ups * flops / 1e9 / sustained:.0f} % |", flush=True)
+    return 0
+
+
+def compare_with_corl(path: str, critics, threads: int = 1) -> int:
+    torch.set_num_threads(threads)
+    corl = load_corl_edac(path)
+    print(f"EDAC update (eta = 1, 3 x 256, batch 256, obs 17, act 6), {threads} thread(s), fp32, median of 5 "
+          "alternating rounds of 3 updates\n| N | ours: updates/s | CORL edac.py: updates/s | ours / CORL |\n"
+          + "|---" * 4 + "|")
+    for n in critics:
+        agent, batch = make_agent_and_batch(n, 1.0)
+        trainer, corl_batch = make_corl_agent_and_batch(corl, n, 1.0)
+        med = interleaved_medians({"ours": (agent.update, batch), "corl": (trainer.update, corl_batch)})
+        print(f"| {n} | {1 / med['ours']:.2f} | {1 / med['corl']:.2f} | {med['corl'] / med['ours']:.2f} |", flush=True)
     return 0
 
 

@@ -29,7 +29,8 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               Then (`alpha_followup_specs`, k = 10, alpha 0.1): RAVL N = 10 with eta = 0.01, SAC seeds 1, 2 at
               k = 10 and k = 5, SAC-N seeds 1, 2, RAVL N = 5 and N = 3 (eta = 1), N = 10 with eta = 0.001
               (seeds 0-2), SAC-N and RAVL N = 10 eta = 0.001 at k = 5 (40 epochs), eta = 0.1, RAVL N = 10
-              eta = 1 seeds 1, 2, SAC-OraclePatch at k = 5; SAC seeds 1, 2 at k = 10 with alpha 0.01.
+              eta = 1 seeds 1, 2, SAC-OraclePatch at k = 5; SAC seeds 1, 2 at k = 10 with alpha 0.01; after the
+              paper group's seeds, RAVL N = 10 with eta = 0.01 and 0.1, seeds 1, 2.
   retain      every epoch's rollouts kept (retain 50 = the run length, not 5) at k = 10: SAC-OraclePatch,
               RAVL (N = 10, eta = 1), SAC-N (N = 10), SAC; seeds 1, 2 of OraclePatch, SAC-N and RAVL
               (`retain_specs`); then (`retain_followup_specs`) RAVL (N = 10, eta = 0.1) at k = 10; at k = 5
@@ -38,7 +39,8 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               continued to 100 epochs (last 50 kept); after RAVL (N = 10, eta = 1) seeds 1, 2:
               SAC-OraclePatch with the patch refreshed every 250 updates (100 epochs: it first reached the goal at
               epoch 44), RAVL (N = 10, eta = 1) at k = 5.
-  paper       runs of `--preset paper` (k = 10, width 256, 150 epochs): SAC, then SAC-OraclePatch; seed 0.
+  paper       runs of `--preset paper` (k = 10, width 256, 150 epochs): SAC, then SAC-OraclePatch; seed 0;
+              at the end SAC seeds 1, 2.
 """
 
 from __future__ import annotations
@@ -202,6 +204,11 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     out += mid[2:]
     out += [("factors", replace(_SAC, hidden=256, epochs=20))]  # ~4x the cost of a width-64 epoch
     out += alpha_followup_specs()
+    # `--preset paper`'s SAC learned in seed 0 (width 256) where width 64 collapsed in seeds 1, 2: its seeds 1, 2.
+    out += [("paper", _paper("sac", seed)) for seed in (1, 2)]
+    # RAVL (N = 10) with alpha 0.1: eta = 0.001 learned in 1 of 3 seeds, eta = 0.01 and 0.1 (seed 0) did not.
+    ravl = replace(_RAVL, k=10, epochs=50, alpha=0.1, num_critics=10)
+    out += [("alpha", replace(ravl, eta=eta, seed=seed)) for eta in (0.01, 0.1) for seed in (1, 2)]
     return out
 
 

@@ -28,6 +28,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from eor_envs.hardware import warn_if_bf16_emulated
+
 from .common.networks import CriticEnsemble, TanhGaussianActor
 
 
@@ -95,6 +97,8 @@ class SAC:
     def __init__(self, config: SACConfig, seed: int = 0):
         self.config = c = config
         self.device = torch.device(c.device)
+        if c.autocast_bf16:
+            warn_if_bf16_emulated(self.device, "SACConfig(autocast_bf16=True)")
         torch.manual_seed(seed)  # network initialisation
         self.actor = TanhGaussianActor(c.obs_dim, c.act_dim, c.hidden, c.layers, c.max_action).to(self.device)
         self.critic = CriticEnsemble(c.obs_dim, c.act_dim, c.num_critics, c.hidden, c.layers).to(self.device)

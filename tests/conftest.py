@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+
 import pytest
 
 
@@ -11,3 +13,16 @@ def minari_datasets_path(tmp_path_factory, monkeypatch):
     root = tmp_path_factory.mktemp("minari_datasets")
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(root))
     return root
+
+
+@pytest.fixture
+def expect_bf16_emulation():
+    """A context-manager factory: `with expect_bf16_emulation():` around building a bf16 model expects the
+    RuntimeWarning of `eor_envs.hardware` on a CPU that only emulates bf16 matmuls, and nothing elsewhere."""
+    from eor_envs.hardware import cpu_has_native_bf16
+
+    def ctx():
+        if cpu_has_native_bf16():
+            return contextlib.nullcontext()
+        return pytest.warns(RuntimeWarning, match="emulated")
+    return ctx

@@ -21,9 +21,19 @@ from types import SimpleNamespace
 import gymnasium as gym
 import numpy as np
 
+from ..atomic import atomic_write_json
+from ..hardware import cpu_description
 from .collect import Episode, collect_episodes, mujoco_state
 from .ids import GRIDWORLD_ENV_ID, NAMESPACE, dataset_path, dataset_root
-from .manifest import checksum_dir, compare_checksums, load_manifest, record_entry
+from .manifest import (
+    BUILD_RECORD,
+    checksum_dir,
+    content_fingerprint,
+    load_manifest,
+    match_entry,
+    record_entry,
+    record_other_build,
+)
 from .policies import ActorPolicy, GridNoisyOptimalPolicy, UniformRandomPolicy
 from .recipes import Recipe, Source, get_recipe, policy_path
 from .reference import reference_scores
@@ -49,9 +59,12 @@ class BuildReport:
     seconds: float
     sha256: dict
     matches_manifest: bool | None  # None: the manifest has no entry for this id
+    content: dict  # manifest.content_fingerprint of main_data.hdf5
+    manifest_note: str = ""  # how it matches, when not bit for bit (manifest.match_entry)
 
     def manifest_entry(self, recipe: Recipe) -> dict:
-        return {"sha256": self.sha256, "episodes": self.episodes, "steps": self.steps,
+        return {"sha256": self.sha256, "content": self.content, "built_on": cpu_description(),
+                "episodes": self.episodes, "steps": self.steps,
                 "mean_return": self.mean_return, "normalized_mean_return": self.normalized_mean_return,
                 "ref_min_score": self.ref_min_score, "ref_max_score": self.ref_max_score,
                 "size_bytes": self.size_bytes, "build_seconds": round(self.seconds, 1), "recipe": recipe.as_dict()}
@@ -159,6 +172,8 @@ def build_dataset(dataset_id: str, root: str | os.PathLike | None = None, force:
         dtypes = write_minari(recipe, episodes, tmp_root, (ref_min, ref_max))
         built = tmp_root / dataset_id
         sha = checksum_dir(built)
+        content = content_fingerprint(built / MAIN_FILE)
+        atomic_write_json(built / BUILD_RECORD, {"sha256": sha, "built_on": cpu_description()}, indent=1)
         size = sum((built / name).stat().st_size for name in sha)
         _install(built, final, tmp_root, root)
         write_cache(dataset_id, root, episodes_to_transitions(SimpleNamespace(**ep.arrays(*dtypes))
@@ -168,10 +183,10 @@ def build_dataset(dataset_id: str, root: str | os.PathLike | None = None, force:
     seconds = time.time() - t0
     returns = np.array([sum(ep.rewards) for ep in episodes])
     entry = load_manifest()["datasets"].get(dataset_id)
+    problems, note = match_entry(entry, final, sha) if entry is not None else ([], "")
     return BuildReport(dataset_id, final, len(episodes), int(sum(len(ep) for ep in episodes)),
                        float(returns.mean()), float(100 * (returns.mean() - ref_min) / (ref_max - ref_min)),
-                       ref_min, ref_max, size, seconds, sha,
-                       None if entry is None else not compare_checksums(entry["sha256"], sha))
+                       ref_min, ref_max, size, seconds, sha, None if entry is None else not problems, content, note)
 
 
 def _install(built: Path, final: Path, tmp_root: Path, root: Path) -> None:
@@ -192,9 +207,15 @@ def _install(built: Path, final: Path, tmp_root: Path, root: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
 
 
-def build_and_record(dataset_id: str, root=None, force: bool = False) -> BuildReport:
-    """Maintainer path: build and write the result into the manifest."""
+def build_and_record(dataset_id: str, root=None, force: bool = False, other_build: bool = False) -> BuildReport:
+    """Maintainer path: build and write the result into the manifest (`other_build`: add it as another CPU's
+    build of the entry, which stays as it is, unless it already matches)."""
     recipe = get_recipe(dataset_id)
     report = build_dataset(dataset_id, root, force, recipe)
-    record_entry(dataset_id, report.manifest_entry(recipe))
+    entry = report.manifest_entry(recipe)
+    if not other_build:
+        record_entry(dataset_id, entry)
+    elif report.matches_manifest is not True or report.manifest_note.startswith(MAIN_FILE):
+        record_other_build(dataset_id, {k: entry[k] for k in ("sha256", "content", "built_on", "episodes", "steps",
+                                                               "mean_return")})
     return report

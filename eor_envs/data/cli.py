@@ -42,18 +42,26 @@ def cmd_build(args) -> int:
             continue
         t0 = time.time()
         try:
-            build = build_and_record if args.update_manifest else build_dataset
-            report = build(i, force=args.force)
+            if args.update_manifest or args.add_build:
+                report = build_and_record(i, force=args.force, other_build=args.add_build)
+            else:
+                report = build_dataset(i, force=args.force)
         except (FileNotFoundError, ValueError) as err:
             print(f"{i}: FAILED: {err}", file=sys.stderr)
             failed += 1
             continue
         match = {None: "no manifest entry", True: "matches manifest", False: "DIFFERS FROM MANIFEST"}
-        status = "manifest updated" if args.update_manifest else match[report.matches_manifest]
+        recording = args.update_manifest or args.add_build
+        status = "manifest updated" if recording else match[report.matches_manifest]
+        if args.add_build:
+            status = ("already in the manifest" if report.matches_manifest and not report.manifest_note.startswith(
+                "data/") else "recorded as another build")
+        elif report.manifest_note:
+            status += f" ({report.manifest_note})"
         print(f"{i}: {report.episodes} episodes, {report.steps} steps, mean return {fmt(report.mean_return)} "
               f"(normalized {report.normalized_mean_return:.1f}), {report.size_bytes / 1e6:.1f} MB, "
               f"{time.time() - t0:.0f}s, {status}")
-        failed += report.matches_manifest is False and not args.update_manifest
+        failed += report.matches_manifest is False and not recording
     return 1 if failed else 0
 
 
@@ -129,6 +137,8 @@ def add_parser(subparsers, command: str) -> None:
     b.add_argument("ids", nargs="*")
     b.add_argument("--force", action="store_true", help="rebuild datasets that are already built")
     b.add_argument("--update-manifest", action="store_true", help="(maintainers) record checksums and statistics")
+    b.add_argument("--add-build", action="store_true",
+                   help="(maintainers) keep each entry and add this machine's build as another CPU's build of it")
     b.set_defaults(func=cmd_build)
     v = sub.add_parser("verify", help="check built datasets against the manifest's checksums")
     v.add_argument("ids", nargs="*")

@@ -15,9 +15,8 @@ import numpy as np
 
 from ..atomic import atomic_path
 from .ids import NAMESPACE, dataset_path, dataset_root
-from .manifest import file_sha256
+from .manifest import MAIN_FILE, file_sha256
 
-MAIN_FILE = "data/main_data.hdf5"
 CACHE_DIR = ".cache"
 
 

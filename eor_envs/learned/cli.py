@@ -97,7 +97,7 @@ def _default_checkpoint(dataset_id: str, out: str | None) -> str:
 def _train_one(args: argparse.Namespace, dataset_id: str, out: str, ckpt: str) -> None:
     import torch
 
-    from .datasets import load_transitions, transitions_checksum
+    from .datasets import load_transitions, transitions_checksum, transitions_content
     from .model_file import save_model
     from .training import TrainConfig, train_ensemble
 
@@ -117,7 +117,8 @@ def _train_one(args: argparse.Namespace, dataset_id: str, out: str, ckpt: str) -
             "elites": result.model.elites.tolist(), "train_config": config.to_dict(),
             "num_transitions": len(transitions["observations"]), "torch_version": str(torch.__version__)}
     save_model(out, result.model, dataset_id, checksum, info,
-               weight_dtype=torch.float16 if args.half else torch.float32)
+               weight_dtype=torch.float16 if args.half else torch.float32,
+               dataset_content=transitions_content(transitions))
     print(f"{dataset_id}: saved {out} ({os.path.getsize(out) / 1e6:.2f} MB): "
           f"{info['epochs']} epochs ({info['stopped_by']}), "
           f"elites {info['elites']}, held-out MSE {[round(x, 5) for x in info['holdout_mse']]}, "

@@ -5,7 +5,9 @@ back to reading the Minari layout itself when that function is not available, so
 trained and tested on datasets built by hand (`minari.create_dataset_from_buffers`).
 
 The checksum is computed from the loaded arrays the model is trained on (not from files), so it
-identifies exactly the data a model saw, whatever the storage format.
+identifies exactly the data a model saw, whatever the storage format. The content fingerprint
+(`eor_envs.fingerprint`) identifies the same data up to CPU-dependent float rounding: a dataset rebuilt on
+another kind of CPU has another checksum and the same fingerprint.
 """
 
 from __future__ import annotations
@@ -13,6 +15,8 @@ from __future__ import annotations
 import hashlib
 
 import numpy as np
+
+from ..fingerprint import Fingerprint
 
 # The arrays whose content defines the data a model is trained on and started from.
 CHECKSUM_KEYS = ("observations", "actions", "rewards", "next_observations", "terminals")
@@ -37,6 +41,16 @@ def transitions_checksum(transitions: dict[str, np.ndarray]) -> str:
         h.update(f"{key}:{arr.dtype.str}:{arr.shape}".encode())
         h.update(arr.tobytes())
     return h.hexdigest()
+
+
+def transitions_content(transitions: dict[str, np.ndarray]) -> dict:
+    """The `eor_envs.fingerprint` of the arrays in :data:`CHECKSUM_KEYS`."""
+    fp = Fingerprint()
+    for key in CHECKSUM_KEYS:
+        if key not in transitions:
+            raise ValueError(f"transitions lack {key!r} (have {sorted(transitions)})")
+        fp.add_array(key, transitions[key])
+    return fp.result()
 
 
 def _load_minari_transitions(dataset_id: str) -> dict[str, np.ndarray]:

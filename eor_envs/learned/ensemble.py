@@ -18,6 +18,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from ..hardware import warn_if_bf16_emulated
+
 
 @dataclass(frozen=True)
 class EnsembleConfig:
@@ -157,11 +159,13 @@ class GaussianEnsemble(nn.Module):
         return 2 * self.config.num_members * sum(a * b for a, b in zip(dims[:-1], dims[1:], strict=True))
 
 
-def _fused_linear_available() -> bool:
+def _fused_linear_available(dtype: torch.dtype = torch.float32) -> bool:
+    """Whether oneDNN's fused linear + SiLU runs here in `dtype` (bf16 needs native bf16: on an AVX2 CPU oneDNN
+    cannot build the primitive and raises)."""
     try:
         op = torch.ops.mkldnn._linear_pointwise
-        x, w, b = torch.ones(2, 3), torch.ones(4, 3), torch.zeros(4)
-        return torch.allclose(op(x, w, b, "swish", [], ""), F.silu(F.linear(x, w, b)))
+        x, w, b = torch.ones(2, 3, dtype=dtype), torch.ones(4, 3, dtype=dtype), torch.zeros(4, dtype=dtype)
+        return torch.allclose(op(x, w, b, "swish", [], "").float(), F.silu(F.linear(x, w, b)).float())
     except (AttributeError, RuntimeError):
         return False
 
@@ -178,7 +182,9 @@ class InferenceForward:
 
     def __init__(self, model: GaussianEnsemble, dtype: torch.dtype = torch.float32):
         self.model, self.dtype = model, dtype
-        self.fused = _fused_linear_available()
+        if dtype == torch.bfloat16:
+            warn_if_bf16_emulated(next(model.parameters()).device, "a learned model with dtype='bfloat16'")
+        self.fused = _fused_linear_available(dtype)
         with torch.no_grad():
             self.weights = [[layer.weight[e].t().contiguous().to(dtype) for e in range(model.config.num_members)]
                             for layer in model.layers]

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ..mujoco.tasks import TaskSpec, get_task, task_from_dataset_id
 from ..rollout import ArrayStarts, SingleRolloutEnv, StartStates, TruncatedRolloutVectorEnv
-from .datasets import load_transitions, transitions_checksum
+from .datasets import load_transitions, transitions_checksum, transitions_content
 from .dynamics import LearnedModelDynamics
 from .model_file import check_dataset, load_model
 
@@ -83,7 +83,7 @@ def make_model_vector_env(num_envs: int = 1, task: str | TaskSpec | None = None,
                          f"{spec.gym_id} needs ({spec.obs_dim}, {spec.act_dim})")
     if starts is None or explicit_dataset:  # the dataset is read (and checked) only when it is used
         transitions = load_transitions(dataset_id)
-        check_dataset(saved, dataset_id, transitions_checksum(transitions))
+        check_dataset(saved, dataset_id, transitions_checksum(transitions), transitions_content(transitions))
         starts = ArrayStarts(transitions["observations"]) if starts is None else starts
     dynamics = LearnedModelDynamics(saved.model, spec.termination_from_obs, penalty=penalty,
                                     penalty_coef=penalty_coef, dtype=dtype, observe_fn=spec.observe,

@@ -3,17 +3,26 @@
 A model is only meaningful for the dataset it was trained on (its start states, its standardizer),
 so the file records the dataset id and the dataset's checksum, and :func:`check_dataset` refuses
 any other dataset with a clear error. Files are written to a temp path and renamed (atomic).
+The file also records the data's content fingerprint (`eor_envs.fingerprint`), so the same dataset rebuilt
+on another kind of CPU, whose floats differ in the last bits, is accepted; for the shipped models, trained
+before files recorded it, `models/dataset_content.json` holds it, keyed by their dataset checksum.
 """
 
 from __future__ import annotations
 
+import json
 import os
 from dataclasses import dataclass
+from pathlib import Path
 
 import torch
 
 from ..atomic import atomic_torch_save
+from ..fingerprint import compare_fingerprints
 from .ensemble import EnsembleConfig, GaussianEnsemble
+
+# {dataset checksum: content fingerprint} of the data the shipped models were trained on.
+SHIPPED_CONTENT = Path(__file__).parent / "models" / "dataset_content.json"
 
 MODEL_FORMAT = 1
 
@@ -27,17 +36,19 @@ class SavedModel:
     dataset_checksum: str
     info: dict  # training summary: holdout MSE per member, epochs, train config, ...
     path: str
+    dataset_content: dict | None = None  # eor_envs.fingerprint of the training data (None: not recorded)
 
 
 def save_model(path: str | os.PathLike, model: GaussianEnsemble, dataset_id: str, dataset_checksum: str,
-               info: dict | None = None, weight_dtype: torch.dtype = torch.float32) -> None:
+               info: dict | None = None, weight_dtype: torch.dtype = torch.float32,
+               dataset_content: dict | None = None) -> None:
     """Write `model` with its provenance. `weight_dtype=torch.float16` halves the file (for shipping)."""
     if not dataset_id or not dataset_checksum:
         raise ValueError("a saved model must record the dataset id and checksum it was trained on")
     state = {k: (v.to(weight_dtype) if v.is_floating_point() else v) for k, v in model.state_dict().items()}
     atomic_torch_save({"format": MODEL_FORMAT, "config": model.config.to_dict(), "state_dict": state,
                        "dataset_id": str(dataset_id), "dataset_checksum": str(dataset_checksum),
-                       "info": dict(info or {})}, path)
+                       "dataset_content": dataset_content, "info": dict(info or {})}, path)
 
 
 def load_model(path: str | os.PathLike) -> SavedModel:
@@ -51,16 +62,26 @@ def load_model(path: str | os.PathLike) -> SavedModel:
     model = GaussianEnsemble(EnsembleConfig.from_dict(blob["config"]))
     model.load_state_dict({k: (v.float() if v.is_floating_point() else v) for k, v in blob["state_dict"].items()})
     model.eval()
+    content = blob.get("dataset_content") or _shipped_content().get(blob["dataset_checksum"])
     return SavedModel(model=model, dataset_id=blob["dataset_id"], dataset_checksum=blob["dataset_checksum"],
-                      info=blob["info"], path=path)
+                      info=blob["info"], path=path, dataset_content=content)
 
 
-def check_dataset(saved: SavedModel, dataset_id: str, dataset_checksum: str | None) -> None:
-    """Refuse to use `saved` with any dataset but the one it was trained on (checksum None: the id only)."""
+def _shipped_content() -> dict:
+    return json.loads(SHIPPED_CONTENT.read_text()) if SHIPPED_CONTENT.is_file() else {}
+
+
+def check_dataset(saved: SavedModel, dataset_id: str, dataset_checksum: str | None,
+                  dataset_content: dict | None = None) -> None:
+    """Refuse to use `saved` with any dataset but the one it was trained on (checksum None: the id only); a
+    different checksum passes when both content fingerprints are known and match (another CPU's rounding)."""
     if dataset_id != saved.dataset_id:
         raise ValueError(f"model {saved.path} was trained on dataset {saved.dataset_id!r}, not {dataset_id!r}; "
                          f"train a model for it with `eor model train --dataset {dataset_id}`")
-    if dataset_checksum is not None and dataset_checksum != saved.dataset_checksum:
+    same_content = (dataset_content is not None and saved.dataset_content is not None
+                    and not compare_fingerprints(saved.dataset_content, dataset_content, "dataset"))
+    if dataset_checksum is not None and dataset_checksum != saved.dataset_checksum and not same_content:
         raise ValueError(f"model {saved.path} was trained on a different version of {dataset_id!r} "
                          f"(checksum {saved.dataset_checksum[:12]}..., the dataset now has "
-                         f"{dataset_checksum[:12]}...); retrain it with `eor model train --dataset {dataset_id}`")
+                         f"{dataset_checksum[:12]}...; policy datasets built on another kind of CPU can differ, "
+                         f"docs/datasets.md); retrain it with `eor model train --dataset {dataset_id}`")

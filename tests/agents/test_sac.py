@@ -4,6 +4,7 @@ state round trips, the value patch, and a tiny learning problem."""
 from __future__ import annotations
 
 import dataclasses
+import warnings
 
 import numpy as np
 import pytest
@@ -148,3 +149,16 @@ def test_learns_a_one_step_bandit():
                  "next_obs": torch.zeros(128, 1), "done": torch.ones(128)}
         agent.update(batch)
     assert abs(float(agent.act(np.zeros((1, 1)))[0, 0]) - 0.5) < 0.15
+
+
+@pytest.mark.parametrize("native", [False, True])
+def test_bf16_on_a_cpu_without_native_bf16_warns(monkeypatch, native):
+    import eor_envs.hardware
+
+    monkeypatch.setattr(eor_envs.hardware, "cpu_has_native_bf16", lambda: native)
+    cfg = SACConfig(obs_dim=2, act_dim=2, hidden=8, layers=1, autocast_bf16=True)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        SAC(cfg, seed=0)
+    slow = [w for w in caught if issubclass(w.category, RuntimeWarning) and "without native bf16" in str(w.message)]
+    assert len(slow) == (0 if native else 1)

@@ -7,11 +7,20 @@ Under `--benchmark-disable` each case runs one update, so `make test` stays chea
 from __future__ import annotations
 
 import math
+import os
 
 import pytest
 import torch
 
-from agents.benchmark import make_agent_and_batch, matmul_peak_gflops, matmul_sustained_gflops, update_flops
+from agents.benchmark import (
+    interleaved_medians,
+    load_corl_edac,
+    make_agent_and_batch,
+    make_corl_agent_and_batch,
+    matmul_peak_gflops,
+    matmul_sustained_gflops,
+    update_flops,
+)
 
 
 @pytest.fixture(scope="module")
@@ -35,3 +44,24 @@ def test_full_update_speed(benchmark, num_critics, eta, peak):
         benchmark.extra_info.update({"gflop_per_update": flops / 1e9, "gflops": gflops, "peak_gflops": peak,
                                      "fraction_of_peak": gflops / peak, "sustained_gflops": sustained,
                                      "fraction_of_sustained": gflops / sustained})
+
+
+CORL_EDAC = os.environ.get("EOR_CORL_EDAC")
+
+
+@pytest.mark.skipif(not CORL_EDAC, reason="set EOR_CORL_EDAC to CORL's algorithms/offline/edac.py to time it")
+@pytest.mark.parametrize("num_critics", [2, 10, 50])
+def test_edac_update_speed_vs_corl(benchmark, num_critics):
+    """CORL's EDAC.update (the issue's reference: target >= 2x its updates/s at N = 10) beside ours, eta = 1,
+    3 x 256, batch 256, one thread. The benchmark row times CORL's update; extra_info holds both medians from
+    alternating rounds in this test and their ratio."""
+    torch.set_num_threads(1)
+    trainer, corl_batch = make_corl_agent_and_batch(load_corl_edac(CORL_EDAC), num_critics, eta=1.0)
+    agent, batch = make_agent_and_batch(num_critics, 1.0)
+    metrics = benchmark.pedantic(trainer.update, args=(corl_batch,), rounds=3, iterations=1, warmup_rounds=1)
+    assert all(math.isfinite(v) for v in metrics.values())
+    stats = getattr(benchmark, "stats", None)
+    if stats is not None and getattr(stats, "stats", None) is not None:
+        med = interleaved_medians({"ours": (agent.update, batch), "corl": (trainer.update, corl_batch)})
+        benchmark.extra_info.update({"ours_updates_per_s": 1 / med["ours"], "corl_updates_per_s": 1 / med["corl"],
+                                     "ours_over_corl": med["corl"] / med["ours"]})

@@ -13,6 +13,7 @@ default, the cores); on a machine shared with other jobs use 1, since OpenMP's b
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 
@@ -20,6 +21,7 @@ import numpy as np
 import pytest
 import torch
 
+from eor_envs.hardware import cpu_has_native_bf16
 from eor_envs.learned.dynamics import DTYPES, LearnedModelDynamics
 from eor_envs.learned.ensemble import EnsembleConfig, GaussianEnsemble
 from eor_envs.learned.training import TrainConfig, train_ensemble
@@ -58,10 +60,14 @@ def _model() -> GaussianEnsemble:
 
 
 @pytest.mark.parametrize("dtype", ["float32", "bfloat16"])
-def test_model_rollout_50k_k5_mopo(benchmark, dtype):
-    n = 5_000 if benchmark.disabled else 50_000
+def test_model_rollout_50k_k5_mopo(benchmark, dtype, expect_bf16_emulation):
+    emulated = dtype == "bfloat16" and not cpu_has_native_bf16()
+    if emulated and not benchmark.disabled:
+        pytest.skip("bf16 is emulated on this CPU (no AVX512-BF16/AMX): timing it would time the emulation")
+    n = (500 if emulated else 5_000) if benchmark.disabled else 50_000  # emulated bf16: ~17x slower than fp32
     rng = np.random.default_rng(0)
-    dyn = LearnedModelDynamics(_model(), TASK.termination_from_obs, penalty="mopo", dtype=dtype)
+    with expect_bf16_emulation() if dtype == "bfloat16" else contextlib.nullcontext():
+        dyn = LearnedModelDynamics(_model(), TASK.termination_from_obs, penalty="mopo", dtype=dtype)
     env = TruncatedRolloutVectorEnv(dyn, ArrayStarts(rng.normal(size=(1000, TASK.obs_dim))), n, K)
     actions = rng.uniform(-1, 1, size=(K, n, TASK.act_dim))
 

@@ -1,5 +1,5 @@
 """What the project ships under datasets/: every recipe resolves to shipped files, the commit budget holds,
-and a fresh build reproduces the shipped manifest's checksums (the determinism `eor datasets verify` relies on)."""
+and a fresh build reproduces the shipped manifest's dataset (the determinism `eor datasets verify` relies on)."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import pytest
 
 from eor_envs.data import DATASET_IDS, MUJOCO_TASKS, shipped_dir
 from eor_envs.data.build import build_dataset
+from eor_envs.data.manifest import match_entry
 from eor_envs.data.recipes import get_recipe, policy_path
 
 COMMIT_BUDGET_BYTES = 60 * 1024 * 1024
@@ -43,7 +44,14 @@ def test_committed_data_and_policies_fit_the_budget():
     assert sum(p.stat().st_size for p in files) <= COMMIT_BUDGET_BYTES
 
 
-def test_fresh_build_reproduces_the_shipped_checksums(tmp_path):
+def test_fresh_build_reproduces_the_shipped_dataset(tmp_path):
+    """Bit for bit with one of the builds the manifest records (one per kind of CPU it was built on); on another
+    kind, the same content up to float rounding (NumPy's exp, the grid world's reward, is CPU-dispatched)."""
     dataset_id = "eor/gridworld/noisy-optimal-v0"
     report = build_dataset(dataset_id, root=tmp_path)
-    assert report.sha256 == shipped_manifest()["datasets"][dataset_id]["sha256"]
+    entry = shipped_manifest()["datasets"][dataset_id]
+    problems, note = match_entry(entry, report.path, report.sha256)
+    assert problems == []
+    builds = [entry, *entry.get("other_builds", [])]
+    assert any(b["sha256"] == report.sha256 for b in builds) or "same content" in note
+    assert (report.sha256 == entry["sha256"]) == (note == "")  # a note exactly when not the entry's own bits

@@ -1,4 +1,5 @@
-"""Manifest checksums: a fresh build verifies; a corrupted, tampered or missing file is named."""
+"""Manifest checksums: a fresh build verifies; a corrupted, tampered or missing file is named; another CPU's
+rounding passes as the same content (and says so), anything more does not."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import pytest
 from eor_envs.cli import main
 from eor_envs.data import dataset_path, load_transitions
 from eor_envs.data.build import build_dataset
-from eor_envs.data.manifest import load_manifest, record_entry, verify_dataset
+from eor_envs.data.manifest import BUILD_RECORD, load_manifest, record_entry, record_other_build, verify_dataset
 from eor_envs.data.transitions import cache_path
 
 
@@ -74,3 +75,78 @@ def test_transition_cache_never_serves_a_changed_dataset(recorded):
 
     tr.write_cache(recorded, dataset_path(recorded).parents[2], {"observations": np.zeros((1, 2))}, "f" * 64)
     np.testing.assert_array_equal(load_transitions(recorded)["observations"], first["observations"])
+
+
+def _nudge_one_reward(recorded) -> None:
+    """Change one stored reward by one ulp, as another CPU's exp would."""
+    import h5py
+
+    with h5py.File(dataset_path(recorded) / "data" / "main_data.hdf5", "r+") as f:
+        r = f["episode_0/rewards"]
+        r[0] = np.nextafter(r[0], np.inf)
+
+
+def test_another_cpus_rounding_is_accepted_as_the_same_content_and_said_so(recorded):
+    (dataset_path(recorded) / BUILD_RECORD).unlink()  # as for a dataset built on another machine
+    _nudge_one_reward(recorded)
+    result = verify_dataset(recorded)
+    assert result.ok and "not bit-identical" in str(result) and "same content" in str(result)
+
+
+def test_the_build_record_catches_even_a_one_ulp_change_since_the_build(recorded):
+    _nudge_one_reward(recorded)
+    result = verify_dataset(recorded)
+    assert not result.ok and "data/main_data.hdf5 checksum mismatch" in str(result)
+    assert "since it was built" in str(result)
+
+
+def test_content_beyond_rounding_or_other_episode_ends_fail_naming_what(recorded):
+    import h5py
+
+    (dataset_path(recorded) / BUILD_RECORD).unlink()
+    with h5py.File(dataset_path(recorded) / "data" / "main_data.hdf5", "r+") as f:
+        f["episode_0/rewards"][0] += 1e-3
+    assert "episode_0" not in str(verify_dataset(recorded))  # keys are per array name, summed over episodes
+    assert "rewards sums" in str(verify_dataset(recorded)) and not verify_dataset(recorded).ok
+    with h5py.File(dataset_path(recorded) / "data" / "main_data.hdf5", "r+") as f:
+        f["episode_0/terminations"][0] = True
+    assert "non-float arrays" in str(verify_dataset(recorded))
+
+
+def test_an_entry_without_content_accepts_only_bit_identical_files(recorded):
+    entry = load_manifest()["datasets"][recorded]
+    del entry["content"]
+    record_entry(recorded, entry)
+    (dataset_path(recorded) / BUILD_RECORD).unlink()
+    _nudge_one_reward(recorded)
+    assert "data/main_data.hdf5 checksum mismatch" in str(verify_dataset(recorded))
+
+
+def test_another_cpus_recorded_build_is_accepted_and_named(recorded, grid_recipe):
+    entry = load_manifest()["datasets"][recorded]
+    this_build = {k: entry[k] for k in ("sha256", "content", "built_on")}
+    entry["sha256"] = dict(entry["sha256"], **{"data/main_data.hdf5": "0" * 64})  # "recorded on another CPU"
+    del entry["content"]
+    record_entry(recorded, entry)
+    assert "checksum mismatch" in str(verify_dataset(recorded))
+    record_other_build(recorded, this_build)
+    record_other_build(recorded, this_build)  # the same build twice is recorded once
+    assert len(load_manifest()["datasets"][recorded]["other_builds"]) == 1
+    result = verify_dataset(recorded)
+    assert result.ok and "bit-identical to the manifest's other build 1" in str(result)
+
+
+def test_add_build_keeps_the_entry_and_records_a_differing_build_once(recorded, grid_recipe, monkeypatch, capsys):
+    import eor_envs.data.build as build
+
+    entry = load_manifest()["datasets"][recorded]
+    entry["sha256"] = dict(entry["sha256"], **{"data/main_data.hdf5": "0" * 64})
+    del entry["content"]
+    record_entry(recorded, entry)
+    monkeypatch.setattr(build, "get_recipe", lambda dataset_id: grid_recipe)
+    assert main(["datasets", "build", recorded, "--force", "--add-build"]) == 0
+    assert "recorded as another build" in capsys.readouterr().out
+    assert main(["datasets", "build", recorded, "--force", "--add-build"]) == 0
+    assert "already in the manifest" in capsys.readouterr().out
+    doc = load_manifest()["datasets"][recorded]
+    assert doc["sha256"]["data/main_data.hdf5"] == "0" * 64 and len(doc["other_builds"]) == 1

@@ -15,10 +15,10 @@ import torch
 from gymnasium.utils.env_checker import check_env
 
 import eor_envs  # noqa: F401  (registers the ids)
-from eor_envs.learned.datasets import load_transitions, transitions_checksum
+from eor_envs.learned.datasets import load_transitions, transitions_checksum, transitions_content
 from eor_envs.learned.ensemble import EnsembleConfig, GaussianEnsemble
 from eor_envs.learned.env import make_model_env, make_model_vector_env
-from eor_envs.learned.model_file import save_model
+from eor_envs.learned.model_file import check_dataset, load_model, save_model
 from eor_envs.learned.penalties import mopo_penalty
 
 from .conftest import DATASET_ID, OTHER_DATASET_ID, write_minari_dataset
@@ -160,9 +160,10 @@ def test_same_seed_same_rollout_and_reset_from_oracle_states(dataset, tiny_model
     np.testing.assert_allclose(obs, tr["observations"][7], rtol=0, atol=0)
 
 
-def test_bfloat16_predictions_are_close_to_float32(dataset, tiny_model):
+def test_bfloat16_predictions_are_close_to_float32(dataset, tiny_model, expect_bf16_emulation):
     f32 = make_model_vector_env(64, dataset_id=dataset, model_path=tiny_model)
-    b16 = make_model_vector_env(64, dataset_id=dataset, model_path=tiny_model, dtype="bfloat16")
+    with expect_bf16_emulation():
+        b16 = make_model_vector_env(64, dataset_id=dataset, model_path=tiny_model, dtype="bfloat16")
     obs, _ = f32.reset(seed=0)
     act = np.zeros((64, 3))
     m32, s32 = f32.dynamics.predict(obs, act)
@@ -202,3 +203,50 @@ def test_registry_kwargs_build_every_model_id_without_data(tmp_path):
         for _ in range(5):
             obs, _, term, trunc, _ = env.step(np.zeros(env.action_space.shape))
         assert np.isfinite(obs).all() and trunc.all() and not term.any(), env_id
+
+
+def _rebuilt_elsewhere(episodes, nudge: float | None = None) -> list[dict]:
+    """The episodes as another CPU would have built them: one reward one ulp off (or off by `nudge`)."""
+    eps = copy.deepcopy(episodes)
+    r = np.asarray(eps[0]["rewards"], dtype=np.float64)
+    r[0] = np.nextafter(r[0], np.inf) if nudge is None else r[0] + nudge
+    eps[0]["rewards"] = r
+    return eps
+
+
+def load_transitions_of(episodes, root) -> dict:
+    """The transitions of `episodes` written as the test dataset under another Minari root."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("MINARI_DATASETS_PATH", str(root))
+        write_minari_dataset(DATASET_ID, episodes)
+        return load_transitions(DATASET_ID)
+
+
+def test_a_model_accepts_its_dataset_rebuilt_with_other_rounding_and_nothing_else(episodes, tiny_model, tmp_path):
+    write_minari_dataset(DATASET_ID, episodes)
+    tr = load_transitions(DATASET_ID)
+    model = load_model(tiny_model).model
+    with_content, without = tmp_path / "with.pt", tmp_path / "without.pt"
+    save_model(with_content, model, DATASET_ID, transitions_checksum(tr), dataset_content=transitions_content(tr))
+    save_model(without, model, DATASET_ID, transitions_checksum(tr))
+    rounded = load_transitions_of(_rebuilt_elsewhere(episodes), tmp_path / "rounded")
+    changed = load_transitions_of(_rebuilt_elsewhere(episodes, nudge=1e-3), tmp_path / "changed")
+    assert transitions_checksum(rounded) != transitions_checksum(tr)
+    check_dataset(load_model(with_content), DATASET_ID, transitions_checksum(rounded), transitions_content(rounded))
+    with pytest.raises(ValueError, match="different version"):  # a model file without the fingerprint
+        check_dataset(load_model(without), DATASET_ID, transitions_checksum(rounded), transitions_content(rounded))
+    with pytest.raises(ValueError, match="different version"):  # more than rounding
+        check_dataset(load_model(with_content), DATASET_ID, transitions_checksum(changed), transitions_content(changed))
+
+
+def test_shipped_models_find_their_fingerprint_by_checksum(episodes, tiny_model, tmp_path, monkeypatch):
+    import json
+
+    import eor_envs.learned.model_file as model_file
+
+    saved = load_model(tiny_model)
+    assert saved.dataset_content is None  # the session's tiny model predates fingerprints in files
+    table = tmp_path / "dataset_content.json"
+    table.write_text(json.dumps({saved.dataset_checksum: {"exact": "x", "floats": {}}}))
+    monkeypatch.setattr(model_file, "SHIPPED_CONTENT", table)
+    assert load_model(tiny_model).dataset_content == {"exact": "x", "floats": {}}

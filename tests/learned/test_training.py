@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from eor_envs.hardware import cpu_has_native_bf16
 from eor_envs.learned.ensemble import EnsembleConfig, GaussianEnsemble
 from eor_envs.learned.training import TrainConfig, holdout_scores, make_training_arrays, train_ensemble
 
@@ -134,11 +135,11 @@ def test_holdout_scores_shape_and_nll_of_a_perfect_mean():
 
 
 @pytest.mark.parametrize("fused", [True, False])
-def test_inference_forward_matches_the_training_forward(fused, monkeypatch):
+def test_inference_forward_matches_the_training_forward(fused, monkeypatch, expect_bf16_emulation):
     from eor_envs.learned import ensemble
 
     if not fused:
-        monkeypatch.setattr(ensemble, "_fused_linear_available", lambda: False)
+        monkeypatch.setattr(ensemble, "_fused_linear_available", lambda dtype=torch.float32: False)
     model = GaussianEnsemble(EnsembleConfig(obs_dim=5, act_dim=2), seed=3).eval()
     model.set_standardizer(torch.randn(100, 7) * 3 + 1)
     x = torch.randn(300, 7)
@@ -149,6 +150,10 @@ def test_inference_forward_matches_the_training_forward(fused, monkeypatch):
     m2, lv2 = fwd(x)
     torch.testing.assert_close(m2, mean, rtol=1e-4, atol=1e-5)
     torch.testing.assert_close(lv2, logvar, rtol=1e-4, atol=1e-5)
-    m3, _ = ensemble.InferenceForward(model, torch.bfloat16)(x)
+    with expect_bf16_emulation():
+        bf16 = ensemble.InferenceForward(model, torch.bfloat16)
+    m3, _ = bf16(x)
     assert m3.dtype == torch.float32 and not torch.equal(m3, mean)
+    if not cpu_has_native_bf16():  # oneDNN cannot build a fused bf16 linear there: the model's own forward runs
+        assert not ensemble._fused_linear_available(torch.bfloat16) and not bf16.fused
     torch.testing.assert_close(m3, mean, rtol=0.1, atol=0.1)
