@@ -96,7 +96,8 @@ def match_entry(entry: dict, dataset_dir: Path, sha: dict[str, str] | None = Non
     for i, build in enumerate(builds):
         problems, how = _match_build(build, dataset_dir, sha)
         if how:
-            cpu = build.get("built_on", {}).get("cpu", "an unrecorded CPU")
+            on = build.get("built_on")
+            cpu = f"{on['cpu']}, {on['isa']}" if on else "an unrecorded CPU"
             whose = "the manifest's build" if i == 0 else f"the manifest's other build {i}"
             if how == "bits":
                 return [], "" if i == 0 else f"bit-identical to {whose} ({cpu})"
