@@ -2,7 +2,7 @@
 
 A dataset built, or a model's training data loaded, on another kind of CPU can differ in the last bits of its
 floats (NumPy's float64 exp and tanh and MKL's matmuls dispatch to AVX-512 or AVX2 kernels that round
-differently), so a byte checksum tells "other CPU" and "other data" apart no better than a coin. A fingerprint
+differently), so a byte checksum cannot tell "built on another CPU" from "other data". A fingerprint
 keeps everything that rounding cannot change exact (names, shapes, dtypes, attributes, non-float arrays such as
 episode ends) in one sha256 and reduces each float array key to [sum |x|, sum x^2], compared with a relative
 tolerance. Used by the dataset manifest (`eor_envs.data.manifest`) and the learned-model files.

@@ -11,7 +11,9 @@ build on an AVX2 host matched the manifest of an AVX-512 host for Hopper's rando
 world's rewards or Hopper's medium policy, whose mean return agreed to 3e-10). So a build or a verify
 accepts `main_data.hdf5` either bit-identical to the manifest's or, failing that, with the same content
 (`eor_envs.fingerprint`: every name, shape, dtype, attribute and non-float array exactly, each float array
-key's sum |x| and sum x^2 within `CONTENT_RTOL`). Every other file must match byte for byte.
+key's sum |x| and sum x^2 within `CONTENT_RTOL`). Every other file must match byte for byte. Rounding can
+also end a chaotic episode elsewhere (HalfCheetah's policy data decorrelate entirely), so an entry may list
+`other_builds`: the recipe's build on another kind of CPU, each matched the same way (`record_other_build`).
 Corruption after a build is caught bit-exactly by the build's own record (`eor_build.json` beside `data/`,
 the checksums of what this machine wrote), which `eor datasets verify` checks first, naming the file.
 """
@@ -170,7 +172,12 @@ def verify_dataset(dataset_id: str, root: Path | None = None, manifest: dict | N
     sha = checksum_dir(path)
     record = path / BUILD_RECORD
     if record.is_file():  # bit-exact against what this machine built: corruption since then is named
-        changed = compare_checksums(json.loads(record.read_text())["sha256"], sha)
+        try:
+            built = json.loads(record.read_text())["sha256"]
+        except (ValueError, KeyError, TypeError):
+            return Verification(dataset_id, False, [f"{BUILD_RECORD} is unreadable (rebuild the dataset, or delete "
+                                                    "the file to check against the manifest alone)"])
+        changed = compare_checksums(built, sha)
         if changed:
             return Verification(dataset_id, False, [f"{p} (since it was built)" for p in changed])
     problems, note = match_entry(entry, path, sha)

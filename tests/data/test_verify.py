@@ -150,3 +150,9 @@ def test_add_build_keeps_the_entry_and_records_a_differing_build_once(recorded, 
     assert "already in the manifest" in capsys.readouterr().out
     doc = load_manifest()["datasets"][recorded]
     assert doc["sha256"]["data/main_data.hdf5"] == "0" * 64 and len(doc["other_builds"]) == 1
+
+
+def test_an_unreadable_build_record_is_named(recorded):
+    (dataset_path(recorded) / BUILD_RECORD).write_text("{not json")
+    result = verify_dataset(recorded)
+    assert not result.ok and "eor_build.json is unreadable" in str(result)
