@@ -25,7 +25,14 @@ from agents.benchmark import (
 
 @pytest.fixture(scope="module")
 def peak():
-    return matmul_peak_gflops(n=512, repeats=3)
+    """The one-thread peak the one-thread updates are compared with (measured under torch's default thread
+    count it was ~1.8x higher: 171.6 vs 92 GFLOP/s on 2 cores)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        return matmul_peak_gflops(n=512, repeats=3)
+    finally:
+        torch.set_num_threads(before)
 
 
 @pytest.mark.parametrize("eta", [0.0, 1.0], ids=["no-div", "div"])
