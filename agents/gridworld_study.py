@@ -31,7 +31,7 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               (seeds 0-2), SAC-N and RAVL N = 10 eta = 0.001 at k = 5 (40 epochs), eta = 0.1, RAVL N = 10
               eta = 1 seeds 1, 2, SAC-OraclePatch at k = 5; SAC seeds 1, 2 at k = 10 with alpha 0.01; after the
               paper group's seeds, RAVL N = 10 with eta = 0.01 and 0.1, seeds 1, 2.
-  factors     (at the end) SAC at k = 10 with width 128, seeds 1, 2 (50 epochs): between width 64 (edge-seeking)
+  factors     (at the end) SAC at k = 10 with width 128, seeds 1, 2, 0 (50 epochs): between width 64 (edge-seeking)
               and the paper's 256 (learned by epoch 14) for the same seeds.
   retain      every epoch's rollouts kept (retain 50 = the run length, not 5) at k = 10: SAC-OraclePatch,
               RAVL (N = 10, eta = 1), SAC-N (N = 10), SAC; seeds 1, 2 of OraclePatch, SAC-N and RAVL
@@ -212,7 +212,7 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     ravl = replace(_RAVL, k=10, epochs=50, alpha=0.1, num_critics=10)
     out += [("alpha", replace(ravl, eta=eta, seed=seed)) for eta in (0.01, 0.1) for seed in (1, 2)]
     # Those SAC seeds learned by epoch 14 at width 256 and were edge-seeking by epoch 50 at width 64: width 128?
-    out += [("factors", replace(_SAC, k=10, epochs=50, hidden=128, seed=seed)) for seed in (1, 2)]
+    out += [("factors", replace(_SAC, k=10, epochs=50, hidden=128, seed=seed)) for seed in (1, 2, 0)]
     return out
 
 

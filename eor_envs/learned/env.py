@@ -83,7 +83,9 @@ def make_model_vector_env(num_envs: int = 1, task: str | TaskSpec | None = None,
                          f"{spec.gym_id} needs ({spec.obs_dim}, {spec.act_dim})")
     if starts is None or explicit_dataset:  # the dataset is read (and checked) only when it is used
         transitions = load_transitions(dataset_id)
-        check_dataset(saved, dataset_id, transitions_checksum(transitions), transitions_content(transitions))
+        checksum = transitions_checksum(transitions)
+        content = transitions_content(transitions) if checksum != saved.dataset_checksum else None  # only if needed
+        check_dataset(saved, dataset_id, checksum, content)
         starts = ArrayStarts(transitions["observations"]) if starts is None else starts
     dynamics = LearnedModelDynamics(saved.model, spec.termination_from_obs, penalty=penalty,
                                     penalty_coef=penalty_coef, dtype=dtype, observe_fn=spec.observe,

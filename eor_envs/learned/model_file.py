@@ -21,7 +21,8 @@ from ..atomic import atomic_torch_save
 from ..fingerprint import compare_fingerprints
 from .ensemble import EnsembleConfig, GaussianEnsemble
 
-# {dataset checksum: content fingerprint} of the data the shipped models were trained on.
+# {dataset checksum a shipped model records: content fingerprint of that dataset rebuilt on an AVX2 host}, for the
+# rebuilds that differ from the training data only by rounding (docs/models.md).
 SHIPPED_CONTENT = Path(__file__).parent / "models" / "dataset_content.json"
 
 MODEL_FORMAT = 1
