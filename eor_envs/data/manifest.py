@@ -20,6 +20,7 @@ the checksums of what this machine wrote), which `eor datasets verify` checks fi
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 from dataclasses import dataclass, field
@@ -73,14 +74,15 @@ def content_fingerprint(hdf5_path: Path) -> dict:
     return fp.result()
 
 
-def _match_build(build: dict, dataset_dir: Path, sha: dict[str, str]) -> tuple[list[str], str]:
-    """(problems, how) against one recorded build: how is "bits" or "content" when it matches."""
+def _match_build(build: dict, fingerprint, sha: dict[str, str]) -> tuple[list[str], str]:
+    """(problems, how) against one recorded build: how is "bits" or "content" when it matches;
+    `fingerprint()` gives the built file's content fingerprint (read once, when first needed)."""
     problems = compare_checksums(build["sha256"], sha)
     if not problems:
         return [], "bits"
     main_only = all(p.startswith(f"{MAIN_FILE} checksum mismatch") for p in problems)
     if main_only and "content" in build:
-        content = compare_fingerprints(build["content"], content_fingerprint(Path(dataset_dir) / MAIN_FILE), MAIN_FILE)
+        content = compare_fingerprints(build["content"], fingerprint(), MAIN_FILE)
         if not content:
             return [], "content"
         problems += content
@@ -93,10 +95,11 @@ def match_entry(entry: dict, dataset_dir: Path, sha: dict[str, str] | None = Non
     byte, except that `main_data.hdf5` may instead match in content (`compare_fingerprints`). The note says
     how, when not bit for bit with the entry's own build; problems are those against the entry's own build."""
     sha = checksum_dir(dataset_dir) if sha is None else sha
+    fingerprint = functools.cache(lambda: content_fingerprint(Path(dataset_dir) / MAIN_FILE))
     builds = [entry, *entry.get("other_builds", [])]
     first_problems = None
     for i, build in enumerate(builds):
-        problems, how = _match_build(build, dataset_dir, sha)
+        problems, how = _match_build(build, fingerprint, sha)
         if how:
             on = build.get("built_on")
             cpu = f"{on['cpu']}, {on['isa']}" if on else "an unrecorded CPU"
