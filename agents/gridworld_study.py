@@ -22,7 +22,8 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
   entropy     target entropy 0 (more exploration than -|A| = -2) for SAC-OraclePatch and RAVL (N=3, eta=1);
               at k = 10 for SAC-OraclePatch and SAC-N (N = 10, eta = 0).
   factors     SAC at k = 5 with 5,000 rollouts, with 250 updates per epoch, with width 256 (20 epochs),
-              and with bf16 autocast (against the demo's fp32 seed-0 run).
+              and with bf16 autocast (against the demo's fp32 seed-0 run); at the end SAC at k = 10 with
+              width 128, seeds 1, 2, 0 (50 epochs): between width 64 and the paper's 256.
   alpha       alpha fixed at 0.1 instead of auto-tuned (`fixed_alpha_specs`): SAC-OraclePatch (plain and
               soft patch), SAC-N (N = 10) and RAVL (N = 10, eta = 1) at k = 10 (50 epochs) and k = 5
               (30-40 epochs), then SAC; SAC-OraclePatch with the soft patch and auto alpha; seed 0.
@@ -31,8 +32,6 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               (seeds 0-2), SAC-N and RAVL N = 10 eta = 0.001 at k = 5 (40 epochs), eta = 0.1, RAVL N = 10
               eta = 1 seeds 1, 2, SAC-OraclePatch at k = 5; SAC seeds 1, 2 at k = 10 with alpha 0.01; after the
               paper group's seeds, RAVL N = 10 with eta = 0.01 and 0.1, seeds 1, 2.
-  factors     (at the end) SAC at k = 10 with width 128, seeds 1, 2, 0 (50 epochs): between width 64 (edge-seeking)
-              and the paper's 256 (learned by epoch 14) for the same seeds.
   retain      every epoch's rollouts kept (retain 50 = the run length, not 5) at k = 10: SAC-OraclePatch,
               RAVL (N = 10, eta = 1), SAC-N (N = 10), SAC; seeds 1, 2 of OraclePatch, SAC-N and RAVL
               (`retain_specs`); then (`retain_followup_specs`) RAVL (N = 10, eta = 0.1) at k = 10; at k = 5

@@ -207,6 +207,12 @@ def _install(built: Path, final: Path, tmp_root: Path, root: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
 
 
+def is_new_build(report: BuildReport) -> bool:
+    """Whether `report`'s files are bit for bit none of the builds its manifest entry records (a content match
+    or a mismatch), i.e. what `--add-build` records."""
+    return report.matches_manifest is not True or report.manifest_note.startswith(MAIN_FILE)
+
+
 def build_and_record(dataset_id: str, root=None, force: bool = False, other_build: bool = False) -> BuildReport:
     """Maintainer path: build and write the result into the manifest (`other_build`: add it as another CPU's
     build of the entry, which stays as it is, unless it already matches)."""
@@ -215,7 +221,7 @@ def build_and_record(dataset_id: str, root=None, force: bool = False, other_buil
     entry = report.manifest_entry(recipe)
     if not other_build:
         record_entry(dataset_id, entry)
-    elif report.matches_manifest is not True or report.manifest_note.startswith(MAIN_FILE):
+    elif is_new_build(report):
         record_other_build(dataset_id, {k: entry[k] for k in ("sha256", "content", "built_on", "episodes", "steps",
                                                                "mean_return")})
     return report

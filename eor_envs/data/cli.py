@@ -32,7 +32,7 @@ def cmd_list(args) -> int:
 
 
 def cmd_build(args) -> int:
-    from .build import build_and_record, build_dataset
+    from .build import build_and_record, build_dataset, is_new_build
     from .docs_table import fmt
 
     failed = 0
@@ -54,8 +54,7 @@ def cmd_build(args) -> int:
         recording = args.update_manifest or args.add_build
         status = "manifest updated" if recording else match[report.matches_manifest]
         if args.add_build:
-            status = ("already in the manifest" if report.matches_manifest and not report.manifest_note.startswith(
-                "data/") else "recorded as another build")
+            status = "recorded as another build" if is_new_build(report) else "already in the manifest"
         elif report.manifest_note:
             status += f" ({report.manifest_note})"
         print(f"{i}: {report.episodes} episodes, {report.steps} steps, mean return {fmt(report.mean_return)} "
