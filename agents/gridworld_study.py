@@ -41,7 +41,8 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               SAC-OraclePatch with the patch refreshed every 250 updates (100 epochs: it first reached the goal at
               epoch 44), RAVL (N = 10, eta = 1) at k = 5.
   paper       runs of `--preset paper` (k = 10, width 256, 150 epochs): SAC, then SAC-OraclePatch; seed 0;
-              at the end SAC seeds 1, 2.
+              at the end SAC seeds 1, 2; then the preset's k = 5 half: SAC seeds 0-2, SAC-OraclePatch, and
+              the preset's RAVL (N = 10, eta = 1) at k = 5 and k = 10 (seed 0).
 """
 
 from __future__ import annotations
@@ -63,9 +64,9 @@ _RAVL = replace(_SAC, agent="ravl", num_critics=3, eta=1.0)
 MAIN = (_SAC, _ORACLE, _RAVL)
 
 
-def _paper(agent: str, seed: int = 0) -> GridRunSpec:
-    """A run of `eor reproduce gridworld --preset paper` at k = 10."""
-    return preset_spec("paper", agent, k=10, seed=seed)
+def _paper(agent: str, seed: int = 0, k: int = 10) -> GridRunSpec:
+    """A run of `eor reproduce gridworld --preset paper` (its k = 10 half unless `k` says otherwise)."""
+    return preset_spec("paper", agent, k=k, seed=seed)
 
 
 def fixed_alpha_specs(alpha: float = 0.1) -> list[tuple[str, GridRunSpec]]:
@@ -203,7 +204,7 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     out += alpha[3:]
     out += [("k10", replace(k10, num_critics=5, seed=seed)) for seed in (2, 0)]
     out += mid[2:]
-    out += [("factors", replace(_SAC, hidden=256, epochs=20))]  # ~4x the cost of a width-64 epoch
+    # (SAC at k = 5, width 256, 20 epochs was queued here, never run: `--preset paper`'s k = 5 runs below.)
     out += alpha_followup_specs()
     # `--preset paper`'s SAC learned in seed 0 (width 256) where width 64 collapsed in seeds 1, 2: its seeds 1, 2.
     out += [("paper", _paper("sac", seed)) for seed in (1, 2)]
@@ -212,6 +213,14 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     out += [("alpha", replace(ravl, eta=eta, seed=seed)) for eta in (0.01, 0.1) for seed in (1, 2)]
     # Those SAC seeds learned by epoch 14 at width 256 and were edge-seeking by epoch 50 at width 64: width 128?
     out += [("factors", replace(_SAC, k=10, epochs=50, hidden=128, seed=seed)) for seed in (1, 2, 0)]
+    # SAC does not collapse at k = 10 at the paper's width 256 (3 of 3 seeds): the preset's k = 5 half, where
+    # width 64 collapsed in 3 of 3. SAC's seeds first, then the fix (SAC-OraclePatch) there.
+    out += [("paper", _paper("sac", seed, k=5))
+            for seed in (0, 1, 2)]
+    out += [("paper", _paper("oracle", k=5))]
+    # The preset's RAVL (N = 10, eta = 1; ~2 min per epoch on one core, ~5 h per run: it spans sessions through its
+    # checkpoints where runs/ survives): at k = 5 first, where SAC has a collapse for it to prevent.
+    out += [("paper", _paper("ravl", k=k)) for k in (5, 10)]
     return out
 
 

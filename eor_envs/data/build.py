@@ -173,7 +173,13 @@ def build_dataset(dataset_id: str, root: str | os.PathLike | None = None, force:
         built = tmp_root / dataset_id
         sha = checksum_dir(built)
         content = content_fingerprint(built / MAIN_FILE)
-        atomic_write_json(built / BUILD_RECORD, {"sha256": sha, "built_on": cpu_description()}, indent=1)
+        returns = np.array([sum(ep.rewards) for ep in episodes])
+        # The build's own statistics beside its checksums: `eor datasets list` shows these, not the manifest's
+        # (a build on another CPU can hold other episodes, see docs/datasets.md).
+        stats = {"episodes": len(episodes), "steps": int(sum(len(ep) for ep in episodes)),
+                 "mean_return": float(returns.mean()),
+                 "normalized_mean_return": float(100 * (returns.mean() - ref_min) / (ref_max - ref_min))}
+        atomic_write_json(built / BUILD_RECORD, {"sha256": sha, "built_on": cpu_description(), **stats}, indent=1)
         size = sum((built / name).stat().st_size for name in sha)
         _install(built, final, tmp_root, root)
         write_cache(dataset_id, root, episodes_to_transitions(SimpleNamespace(**ep.arrays(*dtypes))
@@ -181,12 +187,11 @@ def build_dataset(dataset_id: str, root: str | os.PathLike | None = None, force:
     finally:
         shutil.rmtree(tmp_root, ignore_errors=True)
     seconds = time.time() - t0
-    returns = np.array([sum(ep.rewards) for ep in episodes])
     entry = load_manifest()["datasets"].get(dataset_id)
     problems, note = match_entry(entry, final, sha) if entry is not None else ([], "")
-    return BuildReport(dataset_id, final, len(episodes), int(sum(len(ep) for ep in episodes)),
-                       float(returns.mean()), float(100 * (returns.mean() - ref_min) / (ref_max - ref_min)),
-                       ref_min, ref_max, size, seconds, sha, None if entry is None else not problems, content, note)
+    return BuildReport(dataset_id, final, stats["episodes"], stats["steps"], stats["mean_return"],
+                       stats["normalized_mean_return"], ref_min, ref_max, size, seconds, sha,
+                       None if entry is None else not problems, content, note)
 
 
 def _install(built: Path, final: Path, tmp_root: Path, root: Path) -> None:

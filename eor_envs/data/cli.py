@@ -16,18 +16,42 @@ def _ids(args_ids: list[str]) -> list[str]:
     return args_ids or list(DATASET_IDS)
 
 
+_STATS = ("episodes", "steps", "normalized_mean_return")
+
+
+def _local_stats(path) -> dict | None:
+    """The statistics a build recorded beside its checksums (None for builds older than that record)."""
+    from .manifest import BUILD_RECORD
+
+    try:
+        record = json.loads((path / BUILD_RECORD).read_text())
+    except (OSError, ValueError):
+        return None
+    return record if isinstance(record, dict) and all(k in record for k in _STATS) else None
+
+
 def cmd_list(args) -> int:
     from .manifest import load_manifest
 
     entries = load_manifest()["datasets"]
     root = dataset_root()
     print(f"dataset root: {root}")
+    print("statistics: the local build's where it is built (its eor_build.json), else the manifest's; "
+          "'*' = differs from the manifest")
     print(f"{'id':34s} {'built':6s} {'episodes':>8s} {'steps':>8s} {'norm. return':>12s}")
     for i in DATASET_IDS:
         e = entries.get(i, {})
-        built = "yes" if (dataset_path(i, root) / "data").is_dir() else "no"
-        norm = f"{e['normalized_mean_return']:.1f}" if e else "-"
-        print(f"{i:34s} {built:6s} {e.get('episodes', '-'):>8} {e.get('steps', '-'):>8} {norm:>12s}")
+        path = dataset_path(i, root)
+        built = (path / "data").is_dir()
+        local = _local_stats(path) if built else None
+        stats = local or e
+        differs = bool(local and e) and (
+            (local["episodes"], local["steps"]) != (e.get("episodes"), e.get("steps"))
+            or abs(local["normalized_mean_return"] - e["normalized_mean_return"]) >= 0.05)  # shown to 0.1
+        norm = f"{stats['normalized_mean_return']:.1f}" if stats else "-"
+        mark = "*" if differs else ""
+        print(f"{i:34s} {'yes' if built else 'no':6s} {stats.get('episodes', '-'):>8} {stats.get('steps', '-'):>8} "
+              f"{norm:>12s}{mark}")
     return 0
 
 

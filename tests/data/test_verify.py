@@ -66,6 +66,23 @@ def test_cli_verify_ok_and_list(recorded, capsys):
     assert list(load_manifest()["datasets"]) == [recorded]
 
 
+def _list_row(capsys, dataset_id: str) -> list[str]:
+    assert main(["datasets", "list"]) == 0
+    return next(line for line in capsys.readouterr().out.splitlines() if line.startswith(dataset_id)).split()
+
+
+def test_list_shows_the_local_builds_statistics_and_marks_a_difference(recorded, capsys):
+    entry = load_manifest()["datasets"][recorded]
+    assert _list_row(capsys, recorded) == [recorded, "yes", str(entry["episodes"]), str(entry["steps"]),
+                                           f"{entry['normalized_mean_return']:.1f}"]
+    # As on a host whose build holds other episodes than the manifest's (docs/datasets.md): the build's numbers.
+    record_entry(recorded, {**entry, "episodes": entry["episodes"] + 5, "normalized_mean_return": 12.345})
+    assert _list_row(capsys, recorded)[2:] == [str(entry["episodes"]), str(entry["steps"]),
+                                               f"{entry['normalized_mean_return']:.1f}*"]
+    (dataset_path(recorded) / BUILD_RECORD).unlink()  # a build without its record: the manifest's numbers
+    assert _list_row(capsys, recorded)[2:] == [str(entry["episodes"] + 5), str(entry["steps"]), "12.3"]
+
+
 def test_transition_cache_never_serves_a_changed_dataset(recorded):
     first = load_transitions(recorded)
     assert cache_path(recorded, dataset_path(recorded).parents[2]).is_file()
