@@ -42,8 +42,8 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               epoch 44), RAVL (N = 10, eta = 1) at k = 5.
   paper       runs of `--preset paper` (k = 10, width 256, 150 epochs): SAC, then SAC-OraclePatch; seed 0;
               at the end SAC seeds 1, 2; then the preset's k = 5 half (SAC seeds 0-2, SAC-OraclePatch and the
-              preset's RAVL, N = 10, eta = 1; then SAC-OraclePatch seeds 1, 2: 50 epochs each, then continued to 150),
-              RAVL at k = 10.
+              preset's RAVL, N = 10, eta = 1; then SAC-OraclePatch seeds 1, 2: the first 50 of the preset's 150
+              epochs each), RAVL at k = 10.
 """
 
 from __future__ import annotations
@@ -215,14 +215,14 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     # Those SAC seeds learned by epoch 14 at width 256 and were edge-seeking by epoch 50 at width 64: width 128?
     out += [("factors", replace(_SAC, k=10, epochs=50, hidden=128, seed=seed)) for seed in (1, 2, 0)]
     # SAC does not collapse at k = 10 at the paper's width 256 (3 of 3 seeds): the preset's k = 5 half, where
-    # width 64 collapsed in 3 of 3. First 50 of its 150 epochs for each agent (SAC's seeds 0, 1 were edge-seeking
-    # with mean Q 250-360 by epoch 27), the preset's RAVL (N = 10, eta = 1; ~2 min per epoch on one core) early
-    # since it is the slowest; then each run continued to the preset's 150 (the same run directories).
+    # width 64 collapsed in 3 of 3. The first 50 of its 150 epochs for each agent (SAC's seeds 0, 1 were
+    # edge-seeking with mean Q 250-360 by epoch 27), the preset's RAVL (N = 10, eta = 1; ~2 min per epoch on one
+    # core) early since it is the slowest. `--preset paper` continues these run directories to 150 epochs.
     k5 = [_paper("sac", 0, k=5), _paper("sac", 1, k=5), _paper("ravl", k=5), _paper("sac", 2, k=5),
           _paper("oracle", k=5)]
     # SAC collapsed there in 3 of 3 seeds (mean Q 1,676-2,635 at epoch 50): SAC-OraclePatch's seeds 1, 2 next.
     k5 += [_paper("oracle", seed, k=5) for seed in (1, 2)]
-    out += [("paper", replace(s, epochs=50)) for s in k5] + [("paper", s) for s in k5]
+    out += [("paper", replace(s, epochs=50)) for s in k5]
     out += [("paper", _paper("ravl"))]  # ~5 h: spans sessions through its checkpoints where runs/ survives
     return out
 
