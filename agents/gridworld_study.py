@@ -21,8 +21,8 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               eta in {0, 1} and eta = 0.1 for N in {3, 10}; 30 epochs, seed 0.
   entropy     target entropy 0 (more exploration than -|A| = -2) for SAC-OraclePatch and RAVL (N=3, eta=1);
               at k = 10 for SAC-OraclePatch and SAC-N (N = 10, eta = 0).
-  factors     SAC at k = 5 with 5,000 rollouts, with 250 updates per epoch, with width 256 (20 epochs),
-              and with bf16 autocast (against the demo's fp32 seed-0 run); at the end SAC at k = 10 with
+  factors     SAC at k = 5 with 5,000 rollouts, with 250 updates per epoch (width 256 at k = 5: the paper
+              group), and with bf16 autocast (against the demo's fp32 seed-0 run); at the end SAC at k = 10 with
               width 128, seeds 1, 2, 0 (50 epochs): between width 64 and the paper's 256.
   alpha       alpha fixed at 0.1 instead of auto-tuned (`fixed_alpha_specs`): SAC-OraclePatch (plain and
               soft patch), SAC-N (N = 10) and RAVL (N = 10, eta = 1) at k = 10 (50 epochs) and k = 5

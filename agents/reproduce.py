@@ -103,25 +103,38 @@ def results_table(runs: list[dict]) -> tuple[list[dict], str]:
     return rows, md
 
 
-def plain_words(rows: list[dict], bound: float = 100.0) -> str:
-    """What the run showed, derived from the measured numbers (no fixed claims)."""
+OVERESTIMATE_BY = 10.0  # a tenth of the range [0, 1/(1-gamma)] = [0, 100] that true values lie in
+
+
+def plain_words(rows: list[dict], bound: float = 100.0, by: float = OVERESTIMATE_BY) -> str:
+    """What the run showed, derived from the measured numbers (no fixed claims). Overestimation is judged
+    against the true values (the Q error at the buffer's next states that are not edge-of-reach, where an
+    error at the edge has propagated to), not only by the bound: an edge-seeking critic at 70 where every
+    true value is 0 overestimates as much as one past 100 does."""
     lines = []
     for r in rows:
         score, q = r["_score"].mean(), r["_q"].mean()
         learned = "learned the task" if score >= 50 else ("partly learned" if score >= 10 else "did not learn")
-        bounded = (f"its mean Q ({q:.0f}) EXCEEDS the bound {bound:.0f} that no true value can exceed "
-                   f"(overestimation)" if q > bound else f"its mean Q ({q:.0f}) stays below the bound {bound:.0f}")
+        bounded = (f"its mean Q ({q:.0f}) EXCEEDS the bound {bound:.0f} that no true value can exceed"
+                   if q > bound else f"its mean Q ({q:.0f}) stays below the bound {bound:.0f}")
         s = f"- {r['agent']}: normalized score {score:.1f} ({learned}); {bounded}"
-        if len(r["_qerr_edge"]):
-            s += (f"; at edge-of-reach next states its target value errs by {r['_qerr_edge'].mean():+.1f} "
-                  f"vs {np.nanmean(r['_qerr_other']):+.1f} elsewhere")
+        if len(r["_qerr_other"]):
+            edge = (f"{r['_qerr_edge'].mean():+.1f} at edge-of-reach next states, " if len(r["_qerr_edge"])
+                    else "")
+            s += f"; its estimate minus the true value: {edge}{np.nanmean(r['_qerr_other']):+.1f} at the others"
         s += f"; {100 * r['_edge'].mean():.2f} % of buffer next states are edge-of-reach; policy ends near " \
              f"{r['final_state']}."
         lines.append(s)
-    over = [r["agent"] for r in rows if r["_q"].mean() > bound]
+
+    def names(agents: list[str]) -> str:
+        return ", ".join(agents) if agents else "no agent"
+
+    over = [r["agent"] for r in rows if len(r["_qerr_other"]) and np.nanmean(r["_qerr_other"]) > by]
+    beyond = [r["agent"] for r in rows if r["_q"].mean() > bound]
     learned = [r["agent"] for r in rows if r["_score"].mean() >= 50]
-    head = (f"In short: {', '.join(over) if over else 'no agent'} overestimated (mean Q above the bound "
-            f"{bound:.0f}); {', '.join(learned) if learned else 'no agent'} learned the task (score >= 50).")
+    head = (f"In short: {names(over)} overestimated (estimate above the true value by more than {by:.0f} at the "
+            f"buffer's next states); {names(beyond)} went past the bound {bound:.0f} that no true value can "
+            f"exceed; {names(learned)} learned the task (score >= 50).")
     return head + "\n" + "\n".join(lines)
 
 

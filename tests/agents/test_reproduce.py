@@ -78,3 +78,21 @@ def test_archive_keeps_what_summarize_and_evaluate_need_without_the_checkpoint(t
     assert sorted(p.name for p in kept.iterdir()) == ["history.pt", "metrics.csv", "policy.pt", "spec.json"]
     assert (kept / "metrics.csv").read_bytes() == (run / "metrics.csv").read_bytes()
     assert summarize(archive) == summarize(runs)
+
+
+def _row(agent: str, score: float, q: float, err_edge: float, err_other: float) -> dict:
+    a = np.array
+    return {"agent": agent, "final_state": "(0, 0)", "_score": a([score]), "_q": a([q]), "_edge": a([0.04]),
+            "_qerr_edge": a([err_edge]), "_qerr_other": a([err_other])}
+
+
+def test_plain_words_judge_overestimation_against_the_true_values_not_only_the_bound():
+    from agents.reproduce import plain_words
+
+    # This AVX2 host's demo SAC: edge-seeking at mean Q 68 where every true value is ~0 (below the bound 100).
+    text = plain_words([_row("SAC", -0.1, 68.4, 70.7, 68.8), _row("Patch", -0.1, 3.2, 13.4, 3.2),
+                        _row("Big", 0.0, 202.0, 213.0, 204.0), _row("Good", 99.0, 90.0, -50.0, -5.9)])
+    head = text.splitlines()[0]
+    assert head.startswith("In short: SAC, Big overestimated")
+    assert "Big went past the bound 100" in head and "Good learned the task" in head
+    assert "+70.7 at edge-of-reach next states, +68.8 at the others" in text
