@@ -20,14 +20,15 @@ _STATS = ("episodes", "steps", "normalized_mean_return")
 
 
 def _local_stats(path) -> dict | None:
-    """The statistics a build recorded beside its checksums (None for builds older than that record)."""
-    from .manifest import BUILD_RECORD
+    """The statistics a build recorded beside its checksums (None for builds older than that record; an
+    unreadable record is `eor datasets verify`'s to report)."""
+    from .manifest import read_build_record
 
     try:
-        record = json.loads((path / BUILD_RECORD).read_text())
-    except (OSError, ValueError):
+        record = read_build_record(path)
+    except ValueError:
         return None
-    return record if isinstance(record, dict) and all(k in record for k in _STATS) else None
+    return record if record is not None and all(k in record for k in _STATS) else None
 
 
 def cmd_list(args) -> int:

@@ -163,6 +163,21 @@ def compare_checksums(expected: dict[str, str], actual: dict[str, str]) -> list[
     return problems
 
 
+def read_build_record(path: Path) -> dict | None:
+    """The record a build wrote beside `data/` (checksums, CPU, statistics); None if there is none. Raises
+    ValueError if it is there but unreadable."""
+    record = path / BUILD_RECORD
+    if not record.is_file():
+        return None
+    try:
+        data = json.loads(record.read_text())
+    except ValueError as err:
+        raise ValueError(f"{record} is unreadable: {err}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{record} is unreadable: not a JSON object")
+    return data
+
+
 def verify_dataset(dataset_id: str, root: Path | None = None, manifest: dict | None = None) -> Verification:
     """Compare a built dataset's files with the manifest's checksums."""
     manifest = load_manifest() if manifest is None else manifest
@@ -173,13 +188,13 @@ def verify_dataset(dataset_id: str, root: Path | None = None, manifest: dict | N
     if not path.is_dir():
         return Verification(dataset_id, False, [f"not built at {path} (run `eor datasets build {dataset_id}`)"])
     sha = checksum_dir(path)
-    record = path / BUILD_RECORD
-    if record.is_file():  # bit-exact against what this machine built: corruption since then is named
-        try:
-            built = json.loads(record.read_text())["sha256"]
-        except (ValueError, KeyError, TypeError):
-            return Verification(dataset_id, False, [f"{BUILD_RECORD} is unreadable (rebuild the dataset, or delete "
-                                                    "the file to check against the manifest alone)"])
+    try:
+        record = read_build_record(path)
+        built = None if record is None else record["sha256"]
+    except (ValueError, KeyError):
+        return Verification(dataset_id, False, [f"{BUILD_RECORD} is unreadable (rebuild the dataset, or delete "
+                                                "the file to check against the manifest alone)"])
+    if built is not None:  # bit-exact against what this machine built: corruption since then is named
         changed = compare_checksums(built, sha)
         if changed:
             return Verification(dataset_id, False, [f"{p} (since it was built)" for p in changed])
