@@ -208,7 +208,10 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     # (SAC at k = 5, width 256, 20 epochs was queued here, never run: `--preset paper`'s k = 5 runs below.)
     out += alpha_followup_specs()
     # `--preset paper`'s SAC learned in seed 0 (width 256) where width 64 collapsed in seeds 1, 2: its seeds 1, 2.
-    out += [("paper", _paper("sac", seed)) for seed in (1, 2)]
+    # The paper (section 5.2) puts SAC's decline at epochs 25-160 and its edge-of-reach collapse *after* epoch
+    # 160, past the preset's 150: these two runs (150 epochs learned, bounded) continue to 300 from their
+    # checkpoints to test that timeline.
+    out += [("paper", replace(_paper("sac", seed), epochs=300)) for seed in (1, 2)]
     # RAVL (N = 10) with alpha 0.1: eta = 0.001 learned in 1 of 3 seeds, eta = 0.01 and 0.1 (seed 0) did not.
     ravl = replace(_RAVL, k=10, epochs=50, alpha=0.1, num_critics=10)
     out += [("alpha", replace(ravl, eta=eta, seed=seed)) for eta in (0.01, 0.1) for seed in (1, 2)]

@@ -65,18 +65,26 @@ class Agent(Protocol):
 
 
 class MBPO:
-    """Trains `agent` on rollouts of its own policy in the vector env `env` (autoreset disabled)."""
+    """Trains `agent` on rollouts of its own policy in the vector env `env` (autoreset disabled).
+
+    `env=None` with `real_ratio = 1` is the model-free offline case (SAC-N, EDAC, BC): no rollouts,
+    every batch from `offline`, the same logging, checkpoints and resume."""
 
     def __init__(self, agent: Agent, env, config: MBPOConfig, seed: int = 0, offline: dict | None = None,
                  patch_hook: ValuePatchHook | None = None, batch_size: int = 256, device: str = "cpu"):
-        if env.num_envs != config.num_rollouts:
-            raise ValueError(f"env has num_envs={env.num_envs}, config.num_rollouts={config.num_rollouts}")
+        if env is None:
+            if offline is None or config.real_ratio != 1.0:
+                raise ValueError("without a rollout env (env=None) training needs offline data and real_ratio=1")
+            obs_dim, act_dim = int(np.shape(offline["obs"])[1]), int(np.shape(offline["act"])[1])
+        else:
+            if env.num_envs != config.num_rollouts:
+                raise ValueError(f"env has num_envs={env.num_envs}, config.num_rollouts={config.num_rollouts}")
+            obs_dim = int(np.prod(env.single_observation_space.shape))
+            act_dim = int(np.prod(env.single_action_space.shape))
         if config.real_ratio > 0 and offline is None:
             raise ValueError("real_ratio > 0 needs offline data")
         self.agent, self.env, self.config, self.seed = agent, env, config, seed
         self.patch_hook, self.batch_size, self.device = patch_hook, batch_size, device
-        obs_dim = int(np.prod(env.single_observation_space.shape))
-        act_dim = int(np.prod(env.single_action_space.shape))
         fields = {"edge": ((), bool), **(patch_hook.fields if patch_hook is not None else {})}
         self.buffer = EpochReplayBuffer(obs_dim, act_dim, config.buffer_retain_epochs, extra_fields=fields)
         self.offline = None
@@ -90,6 +98,8 @@ class MBPO:
     # ------------------------------------------------------------------------------------ collect
     def collect(self) -> dict[str, float]:
         """Run one batch of rollouts of the current (stochastic) policy into the buffer."""
+        if self.env is None:  # model-free offline: nothing to collect
+            return {}
         self.buffer.new_epoch()
         obs, _ = self.env.reset(seed=derive_seed(self.seed, "rollouts", self.epoch))
         running = np.ones(self.env.num_envs, dtype=bool)
@@ -115,6 +125,8 @@ class MBPO:
     # ------------------------------------------------------------------------------------ train
     def sample_batch(self) -> dict[str, torch.Tensor]:
         n_real = int(round(self.config.real_ratio * self.batch_size)) if self.offline is not None else 0
+        if n_real == self.batch_size:  # r = 1: the rollout buffer is not used (and may be empty)
+            return self.offline.sample(n_real, self.batch_rng, self.device)
         batch = self.buffer.sample(self.batch_size - n_real, self.batch_rng, self.device)
         if n_real:
             real = self.offline.sample(n_real, self.batch_rng, self.device)

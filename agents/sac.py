@@ -213,12 +213,8 @@ class SAC:
 
     # ------------------------------------------------------------------------------------ state
     def policy_file(self, **meta) -> dict:
-        """The deterministic policy alone as an 'eor-actor-v1' file (what `eor evaluate` and the datasets'
-        behaviour policies load): actor weights, how to rebuild the actor, and `meta` (task, step, ...)."""
-        c = self.config
-        return {"format": "eor-actor-v1", **meta, "obs_dim": c.obs_dim, "act_dim": c.act_dim, "hidden": c.hidden,
-                "layers": c.layers, "max_action": c.max_action,
-                "actor": {k: v.detach().cpu().clone() for k, v in self.actor.state_dict().items()}}
+        """The deterministic policy alone as an 'eor-actor-v1' file (`TanhGaussianActor.policy_file`)."""
+        return self.actor.policy_file(**meta)
 
     def state_dict(self) -> dict:
         return {

@@ -81,7 +81,7 @@ class TanhGaussianActor(nn.Module):
     def __init__(self, obs_dim: int, act_dim: int, hidden: int = 256, layers: int = 3,
                  max_action: float = 1.0):
         super().__init__()
-        self.act_dim = act_dim
+        self.obs_dim, self.act_dim, self.hidden, self.layers = obs_dim, act_dim, hidden, layers
         self.max_action = float(max_action)
         mods: list[nn.Module] = []
         d = obs_dim
@@ -111,3 +111,10 @@ class TanhGaussianActor(nn.Module):
             log_prob = (normal - 2.0 * (math.log(2.0) - u - nn.functional.softplus(-2.0 * u))).sum(-1)
             log_prob = log_prob - self.act_dim * math.log(self.max_action)
         return a * self.max_action, log_prob
+
+    def policy_file(self, **meta) -> dict:
+        """This actor as an 'eor-actor-v1' file (what `eor evaluate` and the datasets' behaviour policies
+        load): its weights, how to rebuild it, and `meta` (task, step, ...)."""
+        return {"format": "eor-actor-v1", **meta, "obs_dim": self.obs_dim, "act_dim": self.act_dim,
+                "hidden": self.hidden, "layers": self.layers, "max_action": self.max_action,
+                "actor": {k: v.detach().cpu().clone() for k, v in self.state_dict().items()}}

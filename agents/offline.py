@@ -1,0 +1,238 @@
+"""Offline agents on eor's MuJoCo datasets: `eor train ALGO --dataset ID` (the paper's table 8 setups).
+
+| algo   | dynamics                      | agent                        | defaults (override by flags)          |
+|--------|-------------------------------|------------------------------|---------------------------------------|
+| ravl   | learned ensemble, no penalty  | EDAC (N critics, eta)        | N, eta, k, r of the paper's table 5   |
+| mopo   | learned ensemble, MOPO penalty| SAC (N = 2)                  | k = 5, r = 0.05, lambda = 1           |
+| mbpo   | learned ensemble, no penalty  | SAC (N = 2)                  | k = 5, r = 0.05                       |
+| oracle | true MuJoCo simulator         | SAC (N = 2)                  | k = 5, r = 0.05 (table 1's "Oracle")  |
+| edac   | none (model-free)             | EDAC                         | N = 10, eta = 1                       |
+| sac-n  | none (model-free)             | SAC-N                        | N = 10                                |
+| bc     | none (model-free)             | behaviour cloning (agents.bc)| -                                     |
+
+Every algorithm runs through the one loop of `agents.mbpo` (model-free ones with `env=None` and
+r = 1) and reaches the dynamics only through the registered envs (`eor/<Task>Model-v0`,
+`eor/<Task>Oracle-v0`) and the data only through `eor_envs.data.load_transitions`, as a third party
+would. Table 6's fixed values apply (50,000 rollouts per epoch, 5-epoch buffer, lr 3e-4, batch
+256); its 3,000 epochs of 1,000 updates are a GPU-day per run, so the default here is 50 epochs and
+every result must state its budget. Departures: MOPO's and MBPO's per-dataset k and lambda (MOPO's
+own tables) are not built in (k = 5 and lambda = 1 everywhere unless given); random datasets, absent
+from table 5, use RAVL's most common setting there (N = 10, eta = 1, k = 5, r = 0.05).
+
+A run lives in `<out>/<run_name>/` (spec.json, metrics.csv, checkpoint.pt, policy.pt) and resumes
+from its checkpoint; a finished run is extended by asking for more epochs.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+import numpy as np
+
+ALGOS = ("ravl", "mopo", "mbpo", "oracle", "edac", "sac-n", "bc")
+MODEL_BASED = ("ravl", "mopo", "mbpo", "oracle")
+TASK_PREFIX = {"hopper": "Hopper", "halfcheetah": "HalfCheetah", "walker2d": "Walker2d"}
+
+# The paper's table 5: (task, dataset) -> (N critics, eta, rollout length k, real ratio r).
+TABLE5 = {("halfcheetah", "medium"): (10, 1.0, 5, 0.05), ("halfcheetah", "mixed"): (10, 100.0, 5, 0.05),
+          ("halfcheetah", "medexp"): (10, 1.0, 5, 0.5), ("hopper", "medium"): (50, 100.0, 1, 0.5),
+          ("hopper", "mixed"): (50, 10.0, 1, 0.5), ("hopper", "medexp"): (50, 100.0, 1, 0.5),
+          ("walker2d", "medium"): (10, 10.0, 1, 0.5), ("walker2d", "mixed"): (10, 1.0, 5, 0.05),
+          ("walker2d", "medexp"): (10, 1.0, 1, 0.5)}
+RAVL_FALLBACK = (10, 1.0, 5, 0.05)
+
+
+@dataclass(frozen=True)
+class OfflineSpec:
+    """One training run. `None` fields take the algorithm's default (see `hyperparameters`)."""
+
+    algo: str
+    dataset_id: str
+    seed: int = 0
+    epochs: int = 50
+    updates_per_epoch: int = 1000
+    num_rollouts: int = 50_000
+    rollout_length: int | None = None
+    real_ratio: float | None = None
+    num_critics: int | None = None
+    eta: float | None = None
+    penalty_coef: float | None = None  # MOPO's lambda
+    model_path: str | None = None  # a learned model other than the dataset's shipped one
+    hidden: int = 256
+    buffer_retain_epochs: int = 5
+    eval_every: int = 5
+    eval_episodes: int = 10
+    checkpoint_every: int = 5
+
+    def __post_init__(self):
+        from eor_envs.data.ids import parse_dataset_id
+
+        if self.algo not in ALGOS:
+            raise ValueError(f"unknown algorithm {self.algo!r}; known: {', '.join(ALGOS)}")
+        task, _ = parse_dataset_id(self.dataset_id)  # ValueError naming the known ids
+        if task not in TASK_PREFIX:
+            raise ValueError(f"eor train is for the MuJoCo datasets; {self.dataset_id} is a {task} dataset "
+                             "(the grid world has `eor reproduce gridworld`)")
+        model_based = self.algo in MODEL_BASED
+        given = {f: getattr(self, f) for f in ("rollout_length", "real_ratio") if getattr(self, f) is not None}
+        if given and not model_based:
+            raise ValueError(f"{self.algo} is model-free (no rollouts): {', '.join(given)} not applicable")
+        if self.penalty_coef is not None and self.algo != "mopo":
+            raise ValueError(f"penalty_coef (MOPO's lambda) applies to mopo only, not {self.algo}")
+        if self.model_path is not None and self.algo not in ("ravl", "mopo", "mbpo"):
+            raise ValueError(f"model_path applies to the learned-model algorithms, not {self.algo}")
+        if (self.num_critics is not None or self.eta is not None) and self.algo == "bc":
+            raise ValueError("bc has no critics: num_critics and eta do not apply")
+        ints = ("epochs", "updates_per_epoch", "num_rollouts", "hidden", "buffer_retain_epochs", "eval_every",
+                "eval_episodes", "checkpoint_every")
+        bad = [f for f in ints if getattr(self, f) < 1]
+        if bad or (self.rollout_length is not None and self.rollout_length < 1):
+            raise ValueError(f"must be >= 1: {', '.join(bad) or 'rollout_length'}")
+        if self.real_ratio is not None and not 0.0 <= self.real_ratio <= 1.0:
+            raise ValueError(f"real_ratio must be in [0, 1], got {self.real_ratio}")
+        for name in ("eta", "penalty_coef"):
+            v = getattr(self, name)
+            if v is not None and not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {v}")
+
+    @property
+    def task(self) -> str:
+        return self.dataset_id.split("/")[1]
+
+    def hyperparameters(self) -> dict:
+        """The effective settings: dynamics, N, eta, k, r and lambda after the algorithm's defaults."""
+        from eor_envs.data.ids import parse_dataset_id
+
+        task, kind = parse_dataset_id(self.dataset_id)
+        n, eta, k, r = {"ravl": TABLE5.get((task, kind), RAVL_FALLBACK), "edac": (10, 1.0, None, 1.0),
+                        "sac-n": (10, 0.0, None, 1.0), "bc": (None, None, None, 1.0)}.get(self.algo, (2, 0.0, 5, 0.05))
+
+        def pick(given, default):
+            return default if given is None else given
+        dynamics = {"oracle": "true", "ravl": "model", "mopo": "model", "mbpo": "model"}.get(self.algo, "none")
+        return {"dynamics": dynamics, "num_critics": pick(self.num_critics, n), "eta": pick(self.eta, eta),
+                "rollout_length": pick(self.rollout_length, k), "real_ratio": pick(self.real_ratio, r),
+                "penalty": "mopo" if self.algo == "mopo" else None,
+                "penalty_coef": pick(self.penalty_coef, 1.0) if self.algo == "mopo" else None}
+
+    @property
+    def run_name(self) -> str:
+        """`<algo>_<task>-<dataset>_s<seed>`, plus a tag per setting that differs from the defaults (as the
+        grid world's `_w256_G1000`; not epochs, so that asking for more epochs extends a run)."""
+        name = f"{self.algo}_{self.dataset_id.split('/', 1)[1].replace('/', '-')}_s{self.seed}"
+        default = OfflineSpec(self.algo, self.dataset_id)
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name in _RUN_TAGS and v != getattr(default, f.name):
+                name += f"_{_RUN_TAGS[f.name]}{Path(v).stem if f.name == 'model_path' else v}"
+        return name
+
+
+# Settings that name a run (what differs from the defaults), with their tags.
+_RUN_TAGS = {"updates_per_epoch": "G", "num_rollouts": "r", "rollout_length": "k", "real_ratio": "rr",
+             "num_critics": "N", "eta": "eta", "penalty_coef": "lam", "model_path": "model-", "hidden": "w",
+             "buffer_retain_epochs": "ret"}
+
+
+def _dynamics_env(spec: OfflineSpec, hp: dict):
+    import gymnasium as gym
+
+    import eor_envs  # noqa: F401  (registers the ids)
+
+    prefix = TASK_PREFIX[spec.task]
+    if hp["dynamics"] == "none":
+        return None
+    if hp["dynamics"] == "true":
+        return gym.make_vec(f"eor/{prefix}Oracle-v0", num_envs=spec.num_rollouts, dataset_id=spec.dataset_id,
+                            rollout_length=hp["rollout_length"])
+    return gym.make_vec(f"eor/{prefix}Model-v0", num_envs=spec.num_rollouts, dataset_id=spec.dataset_id,
+                        model_path=spec.model_path, rollout_length=hp["rollout_length"], penalty=hp["penalty"],
+                        penalty_coef=1.0 if hp["penalty_coef"] is None else hp["penalty_coef"])
+
+
+def _agent(spec: OfflineSpec, hp: dict, obs_dim: int, act_dim: int, device: str):
+    if spec.algo == "bc":
+        from .bc import BC, BCConfig
+        return BC(BCConfig(obs_dim=obs_dim, act_dim=act_dim, hidden=spec.hidden, device=device), seed=spec.seed)
+    from .sac import SAC, SACConfig
+    return SAC(SACConfig(obs_dim=obs_dim, act_dim=act_dim, num_critics=hp["num_critics"], eta=hp["eta"],
+                         hidden=spec.hidden, device=device), seed=spec.seed)
+
+
+def _check_resumable(run_dir: Path, spec: OfflineSpec) -> None:
+    """Refuse to continue a run directory made with other settings (only `epochs` may grow)."""
+    path = run_dir / "spec.json"
+    if not (run_dir / "checkpoint.pt").is_file() or not path.is_file():
+        return
+    old = json.loads(path.read_text())
+    same = ("epochs", "eval_every", "eval_episodes", "checkpoint_every")
+    diff = [k for k, v in asdict(spec).items() if k not in same and old.get(k) != v]
+    if diff:
+        raise ValueError(f"{run_dir} holds a run with other settings ({', '.join(diff)}); "
+                         "use another --out or --no-resume")
+
+
+def train_offline(spec: OfflineSpec, out_dir: str | Path = "runs/offline", device: str = "cpu",
+                  resume: bool = True, threads: int = 1, show_progress: bool = False) -> Path:
+    """Train `spec` into `out_dir/<run_name>/`; returns that directory. The policy (`policy.pt`, an
+    'eor-actor-v1' file) is evaluated on the real -v5 env every `eval_every` epochs and at the end."""
+    from eor_envs.data import load_transitions
+    from eor_envs.evaluation import eval_env_for_dataset, evaluate
+
+    from .common.checkpoint import save_checkpoint
+    from .common.seeding import limit_threads, seed_everything
+    from .mbpo import MBPO, MBPOConfig
+
+    limit_threads(threads)
+    seed_everything(spec.seed)
+    hp = spec.hyperparameters()
+    run_dir = Path(out_dir) / spec.run_name
+    if resume:
+        _check_resumable(run_dir, spec)
+    tr = load_transitions(spec.dataset_id)
+    offline = {"obs": tr["observations"], "act": tr["actions"], "rew": tr["rewards"],
+               "next_obs": tr["next_observations"], "done": tr["terminals"]}
+    env = _dynamics_env(spec, hp)
+    agent = _agent(spec, hp, tr["observations"].shape[1], tr["actions"].shape[1], device)
+    cfg = MBPOConfig(epochs=spec.epochs, num_rollouts=spec.num_rollouts, updates_per_epoch=spec.updates_per_epoch,
+                     buffer_retain_epochs=spec.buffer_retain_epochs, real_ratio=hp["real_ratio"],
+                     checkpoint_every=spec.checkpoint_every)
+    trainer = MBPO(agent, env, cfg, seed=spec.seed, offline=offline, device=device)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    meta = {**asdict(spec), "hyperparameters": hp, "eval_env": eval_env_for_dataset(spec.dataset_id), "device": device}
+    (run_dir / "spec.json").write_text(json.dumps(meta, indent=1))
+    t0, c0 = time.time(), time.process_time()
+
+    def on_epoch(tr_, row):
+        out = {"score": float("nan"), "return_mean": float("nan")}
+        if row["epoch"] % spec.eval_every == 0 or row["epoch"] == spec.epochs:
+            res = evaluate(agent, dataset_id=spec.dataset_id, episodes=spec.eval_episodes, seeds=(spec.seed,))
+            out = {"score": float(res.seed_means[0]), "return_mean": float(res.returns.mean())}
+        out.update(wall_s=time.time() - t0, cpu_s=time.process_time() - c0)
+        if show_progress:
+            shown = {k: row[k] for k in ("q_mean", "bc_loss", "alpha", "rollout_reward_mean") if k in row}
+            print(f"[{spec.run_name}] epoch {row['epoch']}: score {out['score']:.1f} "
+                  + " ".join(f"{k} {v:.3g}" for k, v in shown.items()), flush=True)
+        return out
+
+    try:
+        trainer.run(run_dir, on_epoch=on_epoch, resume=resume)
+    finally:
+        if env is not None:
+            env.close()
+    save_checkpoint(run_dir / "policy.pt", agent.policy_file(gym_id=meta["eval_env"], dataset_id=spec.dataset_id,
+                                                             algo=spec.algo, epoch=trainer.epoch, run=spec.run_name))
+    return run_dir
+
+
+def final_scores(run_dir: str | Path) -> np.ndarray:
+    """The evaluation scores logged in a run's metrics.csv (one per evaluated epoch)."""
+    import csv
+
+    with open(Path(run_dir) / "metrics.csv", newline="") as f:
+        vals = [float(r["score"]) for r in csv.DictReader(f)]
+    return np.array([v for v in vals if not math.isnan(v)])

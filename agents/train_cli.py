@@ -1,0 +1,74 @@
+"""`eor train ALGO --dataset ID`: train a reference offline agent on an eor MuJoCo dataset.
+
+Algorithms (see `agents.offline` for their defaults): ravl, mopo, mbpo, oracle (true dynamics),
+edac, sac-n, bc. The dataset must be built (`eor datasets build ID`); the learned-model algorithms
+use the dataset's shipped model (`eor_envs/learned/models/`) unless --model-path is given.
+Each seed trains into `<out>/<run name>/` and resumes from its checkpoint; `policy.pt` there is
+what `eor evaluate --policy` and `eor submit` take. Table 6's 3,000 epochs are a GPU-day per run:
+the default here is 50 epochs of 1,000 updates; state your budget with every result.
+
+Example: `eor train bc --dataset eor/hopper/medium-v0 --seeds 0 1 2 --epochs 10`
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def add_parser(subparsers, command: str) -> None:
+    from .offline import ALGOS
+
+    p = subparsers.add_parser(command, help="train a reference offline agent on an eor MuJoCo dataset",
+                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("algo", choices=ALGOS)
+    p.add_argument("--dataset", required=True, help="an eor MuJoCo dataset id, e.g. eor/hopper/medium-v0")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0])
+    p.add_argument("--epochs", type=int, default=50)
+    p.add_argument("--updates", type=int, default=1000, help="gradient updates per epoch")
+    p.add_argument("--rollouts", type=int, default=50_000, help="rollouts per epoch (model-based algorithms)")
+    p.add_argument("--k", type=int, default=None, help="rollout length (default: the algorithm's)")
+    p.add_argument("--real-ratio", type=float, default=None, help="share of each batch from the dataset")
+    p.add_argument("--critics", type=int, default=None, help="critic ensemble size N")
+    p.add_argument("--eta", type=float, default=None, help="EDAC diversity weight")
+    p.add_argument("--penalty-coef", type=float, default=None, help="MOPO's lambda (mopo only)")
+    p.add_argument("--model-path", default=None, help="a learned model file instead of the shipped one")
+    p.add_argument("--eval-every", type=int, default=5, help="evaluate on the real env every this many epochs")
+    p.add_argument("--eval-episodes", type=int, default=10)
+    p.add_argument("--out", default="runs/offline")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    p.add_argument("--no-resume", action="store_true")
+    p.set_defaults(func=_run)
+
+
+def _run(args) -> int:
+    from .offline import OfflineSpec, final_scores, train_offline
+
+    try:
+        specs = [OfflineSpec(algo=args.algo, dataset_id=args.dataset, seed=s, epochs=args.epochs,
+                             updates_per_epoch=args.updates, num_rollouts=args.rollouts, rollout_length=args.k,
+                             real_ratio=args.real_ratio, num_critics=args.critics, eta=args.eta,
+                             penalty_coef=args.penalty_coef, model_path=args.model_path,
+                             eval_every=args.eval_every, eval_episodes=args.eval_episodes)
+                 for s in args.seeds]
+    except ValueError as err:
+        print(f"eor train: {err}", file=sys.stderr)
+        return 2
+    hp = ", ".join(f"{k} {v}" for k, v in specs[0].hyperparameters().items() if v is not None)
+    print(f"eor train {args.algo} on {args.dataset} ({hp}): {args.epochs} epochs x "
+          f"{args.updates} updates, seeds {args.seeds}, into {args.out}/")
+    dirs = []
+    for spec in specs:
+        try:
+            run_dir = train_offline(spec, args.out, device=args.device, resume=not args.no_resume,
+                                    threads=args.threads, show_progress=True)
+        except (ValueError, FileNotFoundError) as err:
+            print(f"eor train: {err}", file=sys.stderr)
+            return 2
+        scores = final_scores(run_dir)
+        print(f"{run_dir}: final normalized score {scores[-1]:.1f} ({spec.eval_episodes} episodes)")
+        dirs.append(run_dir)
+    policies = " ".join(f"--policy {d}/policy.pt" for d in dirs)
+    print(f"evaluate: eor evaluate {policies} --dataset {args.dataset} --seeds {' '.join(map(str, args.seeds))}")
+    return 0

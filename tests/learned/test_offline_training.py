@@ -1,0 +1,114 @@
+"""`eor train`: every offline algorithm runs end to end on a tiny dataset (and the tiny model),
+through the registered envs, writes a policy `eor evaluate` scores, and refuses bad settings."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from agents.offline import ALGOS, TABLE5, OfflineSpec, final_scores, train_offline
+from eor_envs.evaluation import evaluate
+
+from .conftest import DATASET_ID
+
+TINY = {"epochs": 2, "updates_per_epoch": 5, "eval_every": 1, "eval_episodes": 2, "hidden": 32}
+
+
+def _spec(algo, tiny_model, **kw):
+    extra = {"num_rollouts": 16} if algo in ("ravl", "mopo", "mbpo", "oracle") else {}
+    if algo in ("ravl", "mopo", "mbpo"):
+        extra["model_path"] = str(tiny_model)
+    if algo in ("ravl", "edac", "sac-n"):
+        extra["num_critics"] = 3
+    return OfflineSpec(algo, DATASET_ID, **{**TINY, **extra, **kw})
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_every_algorithm_trains_and_writes_an_evaluable_policy(algo, dataset, tiny_model, tmp_path):
+    run = train_offline(_spec(algo, tiny_model), tmp_path)
+    scores = final_scores(run)
+    assert len(scores) == 2 and np.isfinite(scores).all()
+    res = evaluate(str(run / "policy.pt"), dataset_id=DATASET_ID, episodes=2, seeds=(0,))
+    assert np.isfinite(res.normalized_scores).all()
+    meta = json.loads((run / "spec.json").read_text())
+    assert meta["hyperparameters"]["dynamics"] == {"oracle": "true", "ravl": "model", "mopo": "model",
+                                                   "mbpo": "model"}.get(algo, "none")
+
+
+def _rows(run):
+    import csv
+    with open(run / "metrics.csv", newline="") as f:
+        return [{k: v for k, v in r.items() if k not in ("wall_s", "cpu_s")} for r in csv.DictReader(f)]
+
+
+def test_same_seed_same_metrics_and_resume_extends(dataset, tiny_model, tmp_path):
+    a = train_offline(_spec("mopo", tiny_model), tmp_path / "a")
+    b = train_offline(_spec("mopo", tiny_model), tmp_path / "b")
+    assert _rows(a) == _rows(b)
+    assert _rows(train_offline(_spec("mopo", tiny_model, seed=1), tmp_path / "b")) != _rows(a)
+    longer = train_offline(_spec("mopo", tiny_model, epochs=3), tmp_path / "a")  # same run dir, extended
+    assert longer == a and len(final_scores(a)) == 3
+    assert _rows(a)[:2] == _rows(b)
+
+
+def test_a_run_dir_with_other_settings_is_not_continued(dataset, tiny_model, tmp_path):
+    other = tmp_path / "elsewhere" / tiny_model.name  # another model file with the same name: same run name
+    other.parent.mkdir()
+    other.write_bytes(tiny_model.read_bytes())
+    train_offline(_spec("mbpo", tiny_model, epochs=1), tmp_path / "runs")
+    with pytest.raises(ValueError, match="other settings.*model_path"):
+        train_offline(_spec("mbpo", other, epochs=1), tmp_path / "runs")
+    train_offline(_spec("mbpo", other, epochs=1), tmp_path / "runs", resume=False)  # --no-resume starts over
+
+
+def test_defaults_follow_the_papers_tables():
+    hp = OfflineSpec("ravl", "eor/hopper/medium-v0").hyperparameters()
+    assert (hp["num_critics"], hp["eta"], hp["rollout_length"], hp["real_ratio"]) == TABLE5[("hopper", "medium")]
+    assert OfflineSpec("ravl", "eor/walker2d/mixed-v0", eta=3.0).hyperparameters()["eta"] == 3.0
+    mopo = OfflineSpec("mopo", "eor/hopper/medium-v0").hyperparameters()
+    assert (mopo["penalty"], mopo["num_critics"], mopo["dynamics"]) == ("mopo", 2, "model")
+    assert OfflineSpec("oracle", "eor/hopper/medium-v0").hyperparameters()["dynamics"] == "true"
+    assert OfflineSpec("bc", "eor/hopper/medium-v0").hyperparameters()["real_ratio"] == 1.0
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"algo": "cql"}, "unknown algorithm 'cql'"),
+    ({"dataset_id": "eor/hopper/bogus-v0"}, "unknown eor dataset id"),
+    ({"dataset_id": "eor/gridworld/random-v0"}, "grid world"),
+    ({"algo": "bc", "rollout_length": 3}, "model-free"),
+    ({"algo": "ravl", "penalty_coef": 1.0}, "mopo only"),
+    ({"algo": "oracle", "model_path": "m.pt"}, "learned-model"),
+    ({"algo": "bc", "num_critics": 3}, "no critics"),
+    ({"epochs": 0}, "epochs"),
+    ({"real_ratio": 1.5}, r"real_ratio must be in \[0, 1\]"),
+    ({"eta": float("nan")}, "eta must be a finite number"),
+])
+def test_bad_settings_are_refused_with_the_reason(kw, match):
+    with pytest.raises(ValueError, match=match):
+        OfflineSpec(**{"algo": "mopo", "dataset_id": "eor/hopper/medium-v0", **kw})
+
+
+def test_unbuilt_dataset_names_the_build_command(tmp_path):
+    with pytest.raises(FileNotFoundError, match="eor datasets build"):
+        train_offline(OfflineSpec("bc", "eor/walker2d/medium-v0", **TINY), tmp_path)
+
+
+def test_run_names_tag_what_differs_from_the_defaults():
+    assert OfflineSpec("bc", "eor/hopper/medium-v0", seed=2).run_name == "bc_hopper-medium-v0_s2"
+    name = OfflineSpec("mopo", "eor/hopper/medium-v0", penalty_coef=5.0, rollout_length=1, epochs=9).run_name
+    assert name == "mopo_hopper-medium-v0_s0_k1_lam5.0"
+
+
+def test_cli_trains_and_reports_or_names_the_problem(dataset, tmp_path, capsys):
+    from eor_envs.cli import main
+
+    rc = main(["train", "bc", "--dataset", DATASET_ID, "--epochs", "1", "--updates", "3", "--eval-episodes", "2",
+               "--seeds", "0", "1", "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert rc == 0 and "final normalized score" in out
+    runs = [f"--policy {tmp_path}/bc_hopper-random-v0_s{s}_G3/policy.pt" for s in (0, 1)]
+    assert " ".join(runs) in out
+    assert main(["train", "bc", "--dataset", DATASET_ID, "--k", "2", "--out", str(tmp_path)]) == 2
+    assert "model-free" in capsys.readouterr().err
