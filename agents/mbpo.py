@@ -17,6 +17,7 @@ with identical results (all random streams are derived from the seed and saved).
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -93,6 +94,7 @@ class MBPO:
             self.offline.add(offline["obs"], offline["act"], offline["rew"], offline["next_obs"], offline["done"])
         self.batch_rng = np.random.default_rng(derive_seed(seed, "batches"))
         self.epoch = 0  # epochs completed
+        self.last_collect_s = 0.0  # wall seconds of the last epoch's rollouts
         self.last_trajectories: np.ndarray | None = None  # [m, k+1, obs_dim] of the last collection
 
     # ------------------------------------------------------------------------------------ collect
@@ -144,7 +146,9 @@ class MBPO:
     def train_epoch(self, show_progress: bool = False) -> dict[str, float]:
         """collect, patch, then `updates_per_epoch` updates; returns the epoch's mean metrics."""
         c = self.config
+        t0 = time.perf_counter()
         stats = self.collect()
+        self.last_collect_s = time.perf_counter() - t0  # not a metrics column: the grid world's CSVs stay as they are
         stats.update(self.refresh_patch())
         sums: dict[str, float] = {}
         for i in progress(range(c.updates_per_epoch), desc=f"epoch {self.epoch + 1}", enabled=show_progress):

@@ -212,7 +212,7 @@ def train_offline(spec: OfflineSpec, out_dir: str | Path = "runs/offline", devic
         if row["epoch"] % spec.eval_every == 0 or row["epoch"] == spec.epochs:
             res = evaluate(agent, dataset_id=spec.dataset_id, episodes=spec.eval_episodes, seeds=(spec.seed,))
             out = {"score": float(res.seed_means[0]), "return_mean": float(res.returns.mean())}
-        out.update(wall_s=time.time() - t0, cpu_s=time.process_time() - c0)
+        out.update(collect_s=tr_.last_collect_s, wall_s=time.time() - t0, cpu_s=time.process_time() - c0)
         if show_progress:
             shown = {k: row[k] for k in ("q_mean", "bc_loss", "alpha", "rollout_reward_mean") if k in row}
             print(f"[{spec.run_name}] epoch {row['epoch']}: score {out['score']:.1f} "

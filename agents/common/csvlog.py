@@ -14,7 +14,8 @@ from eor_envs.atomic import atomic_path
 
 
 class CSVLogger:
-    """Appends one row per `log(row)`; columns are fixed by the first row written.
+    """Appends one row per `log(row)`; columns are those of the first row, plus any key a later row adds
+    (the file is then rewritten with the new column, empty in the earlier rows).
 
     `resume_from(step)` keeps only rows with `step_key` <= step (rows written after the last
     checkpoint are dropped, so a resumed run does not duplicate them). The file is rewritten
@@ -42,6 +43,14 @@ class CSVLogger:
                 w.writeheader()
                 w.writerows(rows)
 
+    def _add_columns(self, keys: list[str]) -> None:
+        rows = self.rows()
+        self.fields = [*self.fields, *keys]
+        with atomic_path(self.path) as tmp, open(tmp, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=self.fields)
+            w.writeheader()
+            w.writerows(rows)
+
     def start_fresh(self) -> None:
         if self.path.exists():
             self.path.unlink()
@@ -51,9 +60,9 @@ class CSVLogger:
         new = self.fields is None
         if new:
             self.fields = list(row.keys())
-        extra = set(row) - set(self.fields)
-        if extra:
-            raise ValueError(f"CSV columns are fixed by the first row; new keys {sorted(extra)}")
+        extra = [k for k in row if k not in self.fields]
+        if extra:  # a metric added since the file was started (e.g. a run resumed with newer code):
+            self._add_columns(extra)  # rewrite it with the new columns, empty in the earlier rows
         with open(self.path, "a", newline="") as f:
             w = csv.DictWriter(f, fieldnames=self.fields)
             if new:

@@ -155,8 +155,12 @@ def test_csv_logger_resume_drops_rows_after_checkpoint(tmp_path):
     log2.resume_from(2)
     log2.log({"epoch": 3, "x": 9.0})
     assert [(r["epoch"], r["x"]) for r in log2.rows()] == [("1", "1.5"), ("2", "3.0"), ("3", "9.0")]
-    with pytest.raises(ValueError, match="columns"):
-        log2.log({"epoch": 4, "x": 1.0, "y": 2.0})
+    # A metric added later (a run resumed with newer code) becomes a column, empty in the earlier rows.
+    log2.log({"epoch": 4, "x": 1.0, "y": 2.0})
+    log2.log({"epoch": 5, "x": 0.5})
+    rows = CSVLogger(tmp_path / "m.csv").rows()
+    assert [(r["epoch"], r["x"], r["y"]) for r in rows] == [("1", "1.5", ""), ("2", "3.0", ""), ("3", "9.0", ""),
+                                                            ("4", "1.0", "2.0"), ("5", "0.5", "")]
 
 
 def test_derive_seed_is_deterministic_and_distinct():

@@ -40,7 +40,7 @@ def test_every_algorithm_trains_and_writes_an_evaluable_policy(algo, dataset, ti
 def _rows(run):
     import csv
     with open(run / "metrics.csv", newline="") as f:
-        return [{k: v for k, v in r.items() if k not in ("wall_s", "cpu_s")} for r in csv.DictReader(f)]
+        return [{k: v for k, v in r.items() if k not in ("wall_s", "cpu_s", "collect_s")} for r in csv.DictReader(f)]
 
 
 def test_same_seed_same_metrics_and_resume_extends(dataset, tiny_model, tmp_path):
