@@ -8,6 +8,8 @@ what `eor evaluate --policy` and `eor submit` take. Table 6's 3,000 epochs are a
 the default here is 50 epochs of 1,000 updates; state your budget with every result.
 
 Example: `eor train bc --dataset eor/hopper/medium-v0 --seeds 0 1 2 --epochs 10`
+`eor train --probe RUN_DIR` compares a run's critic with the true values of its policy, rolled out
+in the true simulator from dataset states (the edge-of-reach overestimation, measured).
 """
 
 from __future__ import annotations
@@ -21,8 +23,8 @@ def add_parser(subparsers, command: str) -> None:
 
     p = subparsers.add_parser(command, help="train a reference offline agent on an eor MuJoCo dataset",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("algo", choices=ALGOS)
-    p.add_argument("--dataset", required=True, help="an eor MuJoCo dataset id, e.g. eor/hopper/medium-v0")
+    p.add_argument("algo", nargs="?", choices=ALGOS)
+    p.add_argument("--dataset", help="an eor MuJoCo dataset id, e.g. eor/hopper/medium-v0")
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
     p.add_argument("--epochs", type=int, default=50)
     p.add_argument("--updates", type=int, default=1000, help="gradient updates per epoch")
@@ -39,12 +41,32 @@ def add_parser(subparsers, command: str) -> None:
     p.add_argument("--device", default="cpu")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     p.add_argument("--no-resume", action="store_true")
+    p.add_argument("--probe", nargs="+", metavar="RUN_DIR",
+                   help="only compare each run's critic with the true values of its policy (agents.offline_probe)")
+    p.add_argument("--probe-starts", type=int, default=1000, help="dataset states the probe starts from")
     p.set_defaults(func=_run)
+
+
+def _probe(args) -> int:
+    from .offline_probe import format_probe, probe_run
+
+    for run_dir in args.probe:
+        try:
+            print(format_probe(probe_run(run_dir, starts=args.probe_starts)), flush=True)
+        except (ValueError, FileNotFoundError) as err:
+            print(f"eor train --probe: {err}", file=sys.stderr)
+            return 2
+    return 0
 
 
 def _run(args) -> int:
     from .offline import OfflineSpec, final_scores, train_offline
 
+    if args.probe:
+        return _probe(args)
+    if args.algo is None or args.dataset is None:
+        print("eor train: give an algorithm and --dataset (or --probe RUN_DIR)", file=sys.stderr)
+        return 2
     try:
         specs = [OfflineSpec(algo=args.algo, dataset_id=args.dataset, seed=s, epochs=args.epochs,
                              updates_per_epoch=args.updates, num_rollouts=args.rollouts, rollout_length=args.k,

@@ -112,3 +112,28 @@ def test_cli_trains_and_reports_or_names_the_problem(dataset, tmp_path, capsys):
     assert " ".join(runs) in out
     assert main(["train", "bc", "--dataset", DATASET_ID, "--k", "2", "--out", str(tmp_path)]) == 2
     assert "model-free" in capsys.readouterr().err
+
+
+def test_true_returns_discount_exactly():
+    import gymnasium as gym
+
+    from agents.offline_probe import GAMMA, true_returns
+
+    env = gym.make_vec("eor/GridWorldRollout-v0", num_envs=5, rollout_length=40)
+    obs, ret, steps = true_returns(lambda o: np.zeros((len(o), 2), np.float32), env, seed=3, horizon=40)
+    reward = np.exp(-0.5 * ((obs - np.array([4.0, 8.0])) ** 2).sum(1))  # standing still: the start's reward
+    np.testing.assert_allclose(ret, reward * (1 - GAMMA ** 40) / (1 - GAMMA), rtol=1e-12)
+    assert (steps == 40).all()
+
+
+def test_probe_compares_the_critic_with_true_values(dataset, tiny_model, tmp_path):
+    from agents.offline_probe import format_probe, probe_run
+
+    run = train_offline(_spec("oracle", tiny_model), tmp_path)
+    p = probe_run(run, starts=8, horizon=20)
+    assert p["epoch"] == 2 and p["starts"] == 8
+    assert np.isfinite([p["q_estimate_mean"], p["true_value_mean"], p["q_error_mean"]]).all()
+    assert p["q_error_mean"] == pytest.approx(p["q_estimate_mean"] - p["true_value_mean"])
+    assert "critic min-Q" in format_probe(p)
+    with pytest.raises(ValueError, match="no critic"):
+        probe_run(train_offline(_spec("bc", tiny_model), tmp_path))
