@@ -67,6 +67,10 @@ class OfflineSpec:
     eval_every: int = 5
     eval_episodes: int = 10
     checkpoint_every: int = 5
+    # At each evaluation, the critic's min-Q against the true value of the policy at this many dataset
+    # states (`agents.offline_probe`; 0: off). A diagnostic: it changes nothing in training.
+    probe_starts: int = 200
+    probe_horizon: int = 500
 
     def __post_init__(self):
         from eor_envs.data.ids import parse_dataset_id
@@ -88,10 +92,10 @@ class OfflineSpec:
         if (self.num_critics is not None or self.eta is not None) and self.algo == "bc":
             raise ValueError("bc has no critics: num_critics and eta do not apply")
         ints = ("epochs", "updates_per_epoch", "num_rollouts", "hidden", "buffer_retain_epochs", "eval_every",
-                "eval_episodes", "checkpoint_every")
-        bad = [f for f in ints if getattr(self, f) < 1]
+                "eval_episodes", "checkpoint_every", "probe_horizon")
+        bad = [f for f in ints if getattr(self, f) < 1] + (["probe_starts"] if self.probe_starts < 0 else [])
         if bad or (self.rollout_length is not None and self.rollout_length < 1):
-            raise ValueError(f"must be >= 1: {', '.join(bad) or 'rollout_length'}")
+            raise ValueError(f"must be >= 1 (probe_starts >= 0): {', '.join(bad) or 'rollout_length'}")
         if self.real_ratio is not None and not 0.0 <= self.real_ratio <= 1.0:
             raise ValueError(f"real_ratio must be in [0, 1], got {self.real_ratio}")
         for name in ("eta", "penalty_coef"):
@@ -169,7 +173,7 @@ def _check_resumable(run_dir: Path, spec: OfflineSpec) -> None:
     if not (run_dir / "checkpoint.pt").is_file() or not path.is_file():
         return
     old = json.loads(path.read_text())
-    same = ("epochs", "eval_every", "eval_episodes", "checkpoint_every")
+    same = ("epochs", "eval_every", "eval_episodes", "checkpoint_every", "probe_starts", "probe_horizon")
     diff = [k for k, v in asdict(spec).items() if k not in same and old.get(k) != v]
     if diff:
         raise ValueError(f"{run_dir} holds a run with other settings ({', '.join(diff)}); "
@@ -186,6 +190,7 @@ def train_offline(spec: OfflineSpec, out_dir: str | Path = "runs/offline", devic
     from .common.checkpoint import save_checkpoint
     from .common.seeding import limit_threads, seed_everything
     from .mbpo import MBPO, MBPOConfig
+    from .offline_probe import probe_agent
 
     limit_threads(threads)
     seed_everything(spec.seed)
@@ -209,12 +214,20 @@ def train_offline(spec: OfflineSpec, out_dir: str | Path = "runs/offline", devic
 
     def on_epoch(tr_, row):
         out = {"score": float("nan"), "return_mean": float("nan")}
+        probing = spec.probe_starts > 0 and spec.algo != "bc"
+        if probing:
+            out.update(probe_q=float("nan"), probe_true=float("nan"), probe_steps=float("nan"))
         if row["epoch"] % spec.eval_every == 0 or row["epoch"] == spec.epochs:
             res = evaluate(agent, dataset_id=spec.dataset_id, episodes=spec.eval_episodes, seeds=(spec.seed,))
             out = {"score": float(res.seed_means[0]), "return_mean": float(res.returns.mean())}
+            if probing:
+                p = probe_agent(agent, spec.dataset_id, spec.probe_starts, spec.probe_horizon, seed=spec.seed)
+                out.update(probe_q=p["q_estimate_mean"], probe_true=p["true_value_mean"],
+                           probe_steps=p["steps_survived_mean"])
         out.update(collect_s=tr_.last_collect_s, wall_s=time.time() - t0, cpu_s=time.process_time() - c0)
         if show_progress:
             shown = {k: row[k] for k in ("q_mean", "bc_loss", "alpha", "rollout_reward_mean") if k in row}
+            shown.update({k: out[k] for k in ("probe_q", "probe_true") if k in out and not math.isnan(out[k])})
             print(f"[{spec.run_name}] epoch {row['epoch']}: score {out['score']:.1f} "
                   + " ".join(f"{k} {v:.3g}" for k, v in shown.items()), flush=True)
         return out

@@ -37,25 +37,19 @@ def true_returns(policy, env, seed: int, horizon: int) -> tuple[np.ndarray, np.n
     return start, ret, steps
 
 
-def probe_run(run_dir: str | Path, starts: int = 1000, horizon: int = 500, seed: int = 0) -> dict:
-    """The critic's estimate vs the true value of the run's final policy at `starts` dataset states."""
+def probe_agent(agent, dataset_id: str, starts: int = 1000, horizon: int = 500, seed: int = 0) -> dict:
+    """The critic's min-Q vs the true discounted value of `agent`'s deterministic policy at `starts`
+    states of `dataset_id`, rolled out in the true simulator. Draws no random numbers from the agent or
+    the global generators (the starts come from the env's own seeded sampler), so calling it inside a
+    training run leaves the run's trajectory unchanged."""
     import gymnasium as gym
 
     import eor_envs  # noqa: F401  (registers the ids)
-    from agents.common.checkpoint import load_checkpoint
-    from agents.sac import SAC, SACConfig
 
     from .offline import TASK_PREFIX
 
-    run_dir = Path(run_dir)
-    spec = json.loads((run_dir / "spec.json").read_text())
-    if spec.get("algo") == "bc":
-        raise ValueError(f"{run_dir} is a BC run: it has no critic to probe")
-    state = load_checkpoint(run_dir / "checkpoint.pt")["mbpo"]
-    agent = SAC(SACConfig(**{**state["agent"]["config"], "device": "cpu"}), seed=0)
-    agent.load_state_dict(state["agent"])
-    task = spec["dataset_id"].split("/")[1]
-    env = gym.make_vec(f"eor/{TASK_PREFIX[task]}Oracle-v0", num_envs=starts, dataset_id=spec["dataset_id"],
+    task = dataset_id.split("/")[1]
+    env = gym.make_vec(f"eor/{TASK_PREFIX[task]}Oracle-v0", num_envs=starts, dataset_id=dataset_id,
                        rollout_length=horizon)
     try:
         obs, ret, steps = true_returns(lambda o: agent.act(o, deterministic=True), env, seed, horizon)
@@ -64,12 +58,27 @@ def probe_run(run_dir: str | Path, starts: int = 1000, horizon: int = 500, seed:
     act = agent.act(obs, deterministic=True)
     with torch.no_grad():
         q = agent.q_values(obs, act).min(axis=0)  # [n]: min over the critics, as in the Bellman target
-    alpha = float(state["agent"]["log_alpha"].exp())
-    act_dim = act.shape[1]
-    return {"run": run_dir.name, "epoch": int(state["epoch"]), "starts": starts, "horizon": horizon,
-            "q_estimate_mean": float(np.mean(q)), "true_value_mean": float(ret.mean()),
-            "q_error_mean": float(np.mean(q - ret)), "steps_survived_mean": float(steps.mean()),
-            "alpha": alpha, "entropy_bonus_bound": alpha * act_dim * np.log(2.0) / (1 - GAMMA)}
+    alpha = float(agent.log_alpha.detach().exp())
+    return {"starts": starts, "horizon": horizon, "q_estimate_mean": float(np.mean(q)),
+            "true_value_mean": float(ret.mean()), "q_error_mean": float(np.mean(q - ret)),
+            "steps_survived_mean": float(steps.mean()), "alpha": alpha,
+            "entropy_bonus_bound": alpha * act.shape[1] * np.log(2.0) / (1 - GAMMA)}
+
+
+def probe_run(run_dir: str | Path, starts: int = 1000, horizon: int = 500, seed: int = 0) -> dict:
+    """`probe_agent` for the agent in a run directory's checkpoint (the run's last saved epoch)."""
+    from agents.common.checkpoint import load_checkpoint
+    from agents.sac import SAC, SACConfig
+
+    run_dir = Path(run_dir)
+    spec = json.loads((run_dir / "spec.json").read_text())
+    if spec.get("algo") == "bc":
+        raise ValueError(f"{run_dir} is a BC run: it has no critic to probe")
+    state = load_checkpoint(run_dir / "checkpoint.pt")["mbpo"]
+    agent = SAC(SACConfig(**{**state["agent"]["config"], "device": "cpu"}), seed=0)
+    agent.load_state_dict(state["agent"])
+    probe = probe_agent(agent, spec["dataset_id"], starts=starts, horizon=horizon, seed=seed)
+    return {"run": run_dir.name, "epoch": int(state["epoch"]), **probe}
 
 
 def format_probe(p: dict) -> str:

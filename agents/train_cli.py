@@ -9,7 +9,8 @@ the default here is 50 epochs of 1,000 updates; state your budget with every res
 
 Example: `eor train bc --dataset eor/hopper/medium-v0 --seeds 0 1 2 --epochs 10`
 `eor train --probe RUN_DIR` compares a run's critic with the true values of its policy, rolled out
-in the true simulator from dataset states (the edge-of-reach overestimation, measured).
+in the true simulator from dataset states (the edge-of-reach overestimation, measured); training
+does the same at every evaluation. `eor train --plot RUN_DIR ... --figure F.png` draws runs side by side.
 """
 
 from __future__ import annotations
@@ -43,7 +44,12 @@ def add_parser(subparsers, command: str) -> None:
     p.add_argument("--no-resume", action="store_true")
     p.add_argument("--probe", nargs="+", metavar="RUN_DIR",
                    help="only compare each run's critic with the true values of its policy (agents.offline_probe)")
-    p.add_argument("--probe-starts", type=int, default=1000, help="dataset states the probe starts from")
+    p.add_argument("--probe-starts", type=int, default=None,
+                   help="dataset states the probe starts from (default 1000 with --probe; while training, "
+                        "200 at every evaluation; 0: no probe)")
+    p.add_argument("--plot", nargs="+", metavar="RUN_DIR",
+                   help="only draw these runs' score and critic-vs-true-value curves into --figure")
+    p.add_argument("--figure", default="runs/offline/compare.png", help="where --plot writes its PNG")
     p.set_defaults(func=_run)
 
 
@@ -52,7 +58,7 @@ def _probe(args) -> int:
 
     for run_dir in args.probe:
         try:
-            print(format_probe(probe_run(run_dir, starts=args.probe_starts)), flush=True)
+            print(format_probe(probe_run(run_dir, starts=args.probe_starts or 1000)), flush=True)
         except (ValueError, FileNotFoundError) as err:
             print(f"eor train --probe: {err}", file=sys.stderr)
             return 2
@@ -64,6 +70,14 @@ def _run(args) -> int:
 
     if args.probe:
         return _probe(args)
+    if args.plot:
+        from .offline_plots import plot_runs
+        try:
+            print(f"wrote {plot_runs(args.plot, args.figure)}")
+        except FileNotFoundError as err:
+            print(f"eor train --plot: {err}", file=sys.stderr)
+            return 2
+        return 0
     if args.algo is None or args.dataset is None:
         print("eor train: give an algorithm and --dataset (or --probe RUN_DIR)", file=sys.stderr)
         return 2
@@ -72,7 +86,8 @@ def _run(args) -> int:
                              updates_per_epoch=args.updates, num_rollouts=args.rollouts, rollout_length=args.k,
                              real_ratio=args.real_ratio, num_critics=args.critics, eta=args.eta,
                              penalty_coef=args.penalty_coef, model_path=args.model_path,
-                             eval_every=args.eval_every, eval_episodes=args.eval_episodes)
+                             eval_every=args.eval_every, eval_episodes=args.eval_episodes,
+                             **({} if args.probe_starts is None else {"probe_starts": args.probe_starts}))
                  for s in args.seeds]
     except ValueError as err:
         print(f"eor train: {err}", file=sys.stderr)

@@ -13,7 +13,8 @@ from eor_envs.evaluation import evaluate
 
 from .conftest import DATASET_ID
 
-TINY = {"epochs": 2, "updates_per_epoch": 5, "eval_every": 1, "eval_episodes": 2, "hidden": 32}
+TINY = {"epochs": 2, "updates_per_epoch": 5, "eval_every": 1, "eval_episodes": 2, "hidden": 32,
+        "probe_starts": 4, "probe_horizon": 10}
 
 
 def _spec(algo, tiny_model, **kw):
@@ -82,6 +83,8 @@ def test_defaults_follow_the_papers_tables():
     ({"algo": "oracle", "model_path": "m.pt"}, "learned-model"),
     ({"algo": "bc", "num_critics": 3}, "no critics"),
     ({"epochs": 0}, "epochs"),
+    ({"probe_starts": -1}, "probe_starts"),
+    ({"probe_horizon": 0}, "probe_horizon"),
     ({"real_ratio": 1.5}, r"real_ratio must be in \[0, 1\]"),
     ({"eta": float("nan")}, "eta must be a finite number"),
 ])
@@ -137,3 +140,33 @@ def test_probe_compares_the_critic_with_true_values(dataset, tiny_model, tmp_pat
     assert "critic min-Q" in format_probe(p)
     with pytest.raises(ValueError, match="no critic"):
         probe_run(train_offline(_spec("bc", tiny_model), tmp_path))
+
+
+def test_the_probe_while_training_logs_the_final_probe_and_changes_nothing(dataset, tiny_model, tmp_path):
+    from agents.offline_probe import probe_run
+
+    probed = train_offline(_spec("oracle", tiny_model, probe_starts=8, probe_horizon=20), tmp_path / "a")
+    plain = train_offline(_spec("oracle", tiny_model, probe_starts=0), tmp_path / "b")
+    probe_cols = ("probe_q", "probe_true", "probe_steps")
+    rows = _rows(probed)
+    assert [{k: v for k, v in r.items() if k not in probe_cols} for r in rows] == _rows(plain)
+    assert all(c not in _rows(plain)[0] for c in probe_cols)
+    last = probe_run(probed, starts=8, horizon=20)  # the checkpoint holds the final epoch's agent
+    assert float(rows[-1]["probe_q"]) == pytest.approx(last["q_estimate_mean"])
+    assert float(rows[-1]["probe_true"]) == pytest.approx(last["true_value_mean"])
+    # a run made before the probe existed (its spec.json has no probe fields) is still continued
+    meta = json.loads((probed / "spec.json").read_text())
+    (probed / "spec.json").write_text(json.dumps({k: v for k, v in meta.items() if not k.startswith("probe")}))
+    train_offline(_spec("oracle", tiny_model, epochs=3, probe_starts=8, probe_horizon=20), tmp_path / "a")
+    assert len(_rows(probed)) == 3
+
+
+def test_plot_draws_runs_side_by_side_and_names_a_non_run(dataset, tiny_model, tmp_path, capsys):
+    from eor_envs.cli import main
+
+    runs = [train_offline(_spec(a, tiny_model), tmp_path) for a in ("oracle", "bc")]
+    fig = tmp_path / "cmp.png"
+    assert main(["train", "--plot", *map(str, runs), "--figure", str(fig)]) == 0
+    assert fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and not list(tmp_path.glob(".cmp.png.*"))
+    assert main(["train", "--plot", str(tmp_path / "nothing"), "--figure", str(tmp_path / "x.png")]) == 2
+    assert "not an `eor train` run directory" in capsys.readouterr().err and not (tmp_path / "x.png").exists()

@@ -1,0 +1,70 @@
+"""`eor train --plot RUN_DIR ...`: offline MuJoCo runs side by side, from what they wrote (metrics.csv).
+
+The MuJoCo counterpart of the grid world's figure 2 (e, f): (a) the normalized score of the real-env
+evaluations over training; (b) the critic over training: its mean Q at buffer inputs (thin line) and, where
+the run probed (`agents.offline_probe`, every evaluation), its min-Q at dataset states (solid, dots) against
+the true discounted value of the same policy from the same states (dashed); (c) that overestimation,
+probe_q - probe_true. A run's true value needs the true simulator, which is why (b) and (c) are sparse.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from eor_envs.atomic import atomic_path  # noqa: E402
+
+from .gridworld_plots import read_metrics  # noqa: E402
+
+COLORS = {"oracle": "goldenrod", "mopo": "tab:red", "mbpo": "tab:blue", "ravl": "tab:green",
+          "edac": "tab:purple", "sac-n": "tab:brown"}
+
+
+def _label(run_dir: Path) -> tuple[str, str]:
+    spec = json.loads((run_dir / "spec.json").read_text())
+    hp = spec.get("hyperparameters", {})
+    bits = [f"N={hp['num_critics']}" if hp.get("num_critics") else "",
+            f"eta={hp['eta']:g}" if hp.get("eta") else "",
+            f"k={hp['rollout_length']}" if hp.get("rollout_length") else "",
+            f"lambda={hp['penalty_coef']:g}" if hp.get("penalty_coef") is not None else ""]
+    return f"{spec['algo']} s{spec['seed']} ({', '.join(b for b in bits if b)})", spec["algo"]
+
+
+def plot_runs(run_dirs: list[str | Path], out: str | Path) -> Path:
+    """Write the three-panel figure for `run_dirs` (each with spec.json and metrics.csv) to `out` (PNG)."""
+    runs = []
+    for d in map(Path, run_dirs):
+        if not (d / "metrics.csv").is_file() or not (d / "spec.json").is_file():
+            raise FileNotFoundError(f"{d} is not an `eor train` run directory (no metrics.csv/spec.json)")
+        runs.append((*_label(d), read_metrics(d)))
+    fig, (ax_s, ax_q, ax_e) = plt.subplots(1, 3, figsize=(16, 4.5))
+    for i, (label, algo, m) in enumerate(runs):
+        color = COLORS.get(algo, f"C{i}")
+        ep = m["epoch"]
+        ok = np.isfinite(m.get("score", np.full(len(ep), np.nan)))
+        ax_s.plot(ep[ok], m["score"][ok], "o-", color=color, label=label, ms=3)
+        if "q_mean" in m:
+            ax_q.plot(ep, m["q_mean"], color=color, lw=0.8, alpha=0.6)
+        if "probe_q" in m:
+            p = np.isfinite(m["probe_q"])
+            ax_q.plot(ep[p], m["probe_q"][p], "o-", color=color, ms=3, label=f"{label}: critic")
+            ax_q.plot(ep[p], m["probe_true"][p], "s--", color=color, ms=3, label=f"{label}: true")
+            ax_e.plot(ep[p], m["probe_q"][p] - m["probe_true"][p], "o-", color=color, ms=3, label=label)
+    ax_s.set_title("(a) normalized score (real env)")
+    ax_q.set_title("(b) Q: buffer mean (thin); critic vs true value at dataset states")
+    ax_e.set_title("(c) overestimation at dataset states (critic - true)")
+    ax_e.axhline(0.0, color="k", lw=0.6)
+    for ax in (ax_s, ax_q, ax_e):
+        ax.set_xlabel("epoch")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    with atomic_path(out) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    return Path(out)
