@@ -43,7 +43,7 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
   paper       runs of `--preset paper` (k = 10, width 256, 150 epochs): SAC, then SAC-OraclePatch; seed 0;
               at the end SAC seeds 1, 2; then the preset's k = 5 half (SAC seeds 0-2, SAC-OraclePatch and the
               preset's RAVL, N = 10, eta = 1; then SAC-OraclePatch seeds 1, 2: the first 50 of the preset's 150
-              epochs each), RAVL at k = 10.
+              epochs each), RAVL at k = 5 seeds 1, 2 (50 epochs), RAVL at k = 10.
 """
 
 from __future__ import annotations
@@ -226,6 +226,9 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     # SAC collapsed there in 3 of 3 seeds (mean Q 1,676-2,635 at epoch 50): SAC-OraclePatch's seeds 1, 2 next.
     k5 += [_paper("oracle", seed, k=5) for seed in (1, 2)]
     out += [("paper", replace(s, epochs=50)) for s in k5]
+    # k = 5 is where SAC collapses (3 of 3 seeds): the preset's RAVL there needs its seeds 1, 2 as well, before
+    # the long k = 10 run (queued 2026-12-16, not yet run; ~2 min per epoch on one core).
+    out += [("paper", replace(_paper("ravl", seed, k=5), epochs=50)) for seed in (1, 2)]
     out += [("paper", _paper("ravl"))]  # ~5 h: spans sessions through its checkpoints where runs/ survives
     return out
 
