@@ -216,14 +216,21 @@ def train_offline(spec: OfflineSpec, out_dir: str | Path = "runs/offline", devic
         out = {"score": float("nan"), "return_mean": float("nan")}
         probing = spec.probe_starts > 0 and spec.algo != "bc"
         if probing:
-            out.update(probe_q=float("nan"), probe_true=float("nan"), probe_steps=float("nan"))
+            k = hp["rollout_length"]  # None for the model-free algorithms: no rollout-end states
+            cols = ("probe_q", "probe_true", "probe_steps") + (("probe_q_k", "probe_true_k", "probe_alive_k")
+                                                                if k is not None else ())
+            out.update(dict.fromkeys(cols, float("nan")))
         if row["epoch"] % spec.eval_every == 0 or row["epoch"] == spec.epochs:
             res = evaluate(agent, dataset_id=spec.dataset_id, episodes=spec.eval_episodes, seeds=(spec.seed,))
             out = {"score": float(res.seed_means[0]), "return_mean": float(res.returns.mean())}
             if probing:
-                p = probe_agent(agent, spec.dataset_id, spec.probe_starts, spec.probe_horizon, seed=spec.seed)
+                p = probe_agent(agent, spec.dataset_id, spec.probe_starts, spec.probe_horizon, seed=spec.seed,
+                                rollout_length=k)
                 out.update(probe_q=p["q_estimate_mean"], probe_true=p["true_value_mean"],
                            probe_steps=p["steps_survived_mean"])
+                if k is not None:
+                    out.update(probe_q_k=p["q_estimate_k_mean"], probe_true_k=p["true_value_k_mean"],
+                               probe_alive_k=p["alive_at_k"])
         out.update(collect_s=tr_.last_collect_s, wall_s=time.time() - t0, cpu_s=time.process_time() - c0)
         if show_progress:
             shown = {k: row[k] for k in ("q_mean", "bc_loss", "alpha", "rollout_reward_mean") if k in row}

@@ -4,7 +4,9 @@ The MuJoCo counterpart of the grid world's figure 2 (e, f): (a) the normalized s
 evaluations over training; (b) the critic over training: its mean Q at buffer inputs (thin line) and, where
 the run probed (`agents.offline_probe`, every evaluation), its min-Q at dataset states (solid, dots) against
 the true discounted value of the same policy from the same states (dashed); (c) that overestimation,
-probe_q - probe_true. A run's true value needs the true simulator, which is why (b) and (c) are sparse.
+probe_q - probe_true, at the dataset states (solid) and at the states the same true rollouts reach after
+the run's k steps (dotted: where its rollouts end, the stand-in for edge-of-reach states). A run's true
+value needs the true simulator, which is why (b) and (c) are sparse.
 """
 
 from __future__ import annotations
@@ -55,10 +57,15 @@ def plot_runs(run_dirs: list[str | Path], out: str | Path) -> Path:
             p = np.isfinite(m["probe_q"])
             ax_q.plot(ep[p], m["probe_q"][p], "o-", color=color, ms=3, label=f"{label}: critic")
             ax_q.plot(ep[p], m["probe_true"][p], "s--", color=color, ms=3, label=f"{label}: true")
-            ax_e.plot(ep[p], m["probe_q"][p] - m["probe_true"][p], "o-", color=color, ms=3, label=label)
+            ax_e.plot(ep[p], m["probe_q"][p] - m["probe_true"][p], "o-", color=color, ms=3,
+                      label=f"{label}: dataset states")
+        if "probe_q_k" in m:
+            p = np.isfinite(m["probe_q_k"])
+            ax_e.plot(ep[p], m["probe_q_k"][p] - m["probe_true_k"][p], "^:", color=color, ms=4,
+                      label=f"{label}: rollout-end states")
     ax_s.set_title("(a) normalized score (real env)")
     ax_q.set_title("(b) Q: buffer mean (thin); critic vs true value at dataset states")
-    ax_e.set_title("(c) overestimation at dataset states (critic - true)")
+    ax_e.set_title("(c) overestimation (critic - true): dataset vs k-step states")
     ax_e.axhline(0.0, color="k", lw=0.6)
     for ax in (ax_s, ax_q, ax_e):
         ax.set_xlabel("epoch")

@@ -8,6 +8,11 @@ return of the deterministic policy is rolled out in the true simulator (`eor/<Ta
 min_j Q_j(s, pi(s)). The critic learns the *soft* value (the entropy bonus alpha * H per step is in its
 targets); with the run's final alpha that bonus is at most `alpha * H_max / (1 - gamma)`, printed beside
 it. The horizon's cut costs at most gamma^horizon * r_max / (1 - gamma) (~2 for Hopper at 500 steps).
+
+MuJoCo has no exact edge-of-reach labels. For model-based runs the probe also measures the error at the
+states the same true rollouts reach after the run's rollout length k: the last step of a k-step rollout
+from the data, which is where edge-of-reach states lie (they are reachable only there). If the critic's
+error is larger there than at the dataset states, that is the edge-of-reach signature of section 4.
 """
 
 from __future__ import annotations
@@ -21,27 +26,40 @@ import torch
 GAMMA = 0.99
 
 
-def true_returns(policy, env, seed: int, horizon: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(start observations [n, d], discounted returns [n], steps survived [n]) of `policy` in the vector
-    env `env` (autoreset disabled, `rollout_length >= horizon`), from its seeded starts."""
+def true_values(policy, env, seed: int, horizon: int, at_step: int = 0) -> dict[str, np.ndarray]:
+    """One rollout of `policy` per start of the vector env `env` (autoreset disabled, `rollout_length >=
+    horizon`), from its seeded starts: the start observations `obs0` [n, d], their true discounted returns
+    `v0` [n] and the steps survived `steps` [n]; and, at step `at_step` of the same rollouts, the observations
+    `obs_k` [n, d], the discounted returns from there `v_k` [n] (over the `horizon - at_step` steps left) and
+    `alive_k` [n] (which rollouts were still running then; the others' `obs_k`/`v_k` mean nothing)."""
     obs, _ = env.reset(seed=seed)
-    start = np.array(obs, copy=True)
-    ret, alive, steps = np.zeros(len(obs)), np.ones(len(obs), dtype=bool), np.zeros(len(obs), dtype=int)
+    n = len(obs)
+    obs0, obs_k = np.array(obs, copy=True), np.array(obs, copy=True)
+    rewards = np.zeros((horizon, n))
+    alive, steps = np.ones(n, dtype=bool), np.zeros(n, dtype=int)
+    alive_k = np.zeros(n, dtype=bool)
     for t in range(horizon):
+        if t == at_step:
+            obs_k, alive_k = np.array(obs, copy=True), alive.copy()
         obs, rew, term, trunc, _ = env.step(policy(obs))
-        ret += np.where(alive, GAMMA ** t * np.asarray(rew, dtype=np.float64), 0.0)
+        rewards[t] = np.where(alive, np.asarray(rew, dtype=np.float64), 0.0)
         steps += alive
         alive &= ~(np.asarray(term) | np.asarray(trunc))
         if not alive.any():
             break
-    return start, ret, steps
+    discount = GAMMA ** np.arange(horizon)[:, None]  # [horizon, 1]
+    return {"obs0": obs0, "v0": (discount * rewards).sum(0), "steps": steps, "obs_k": obs_k,
+            "v_k": (discount[:horizon - at_step] * rewards[at_step:]).sum(0), "alive_k": alive_k}
 
 
-def probe_agent(agent, dataset_id: str, starts: int = 1000, horizon: int = 500, seed: int = 0) -> dict:
+def probe_agent(agent, dataset_id: str, starts: int = 1000, horizon: int = 500, seed: int = 0,
+                rollout_length: int | None = None) -> dict:
     """The critic's min-Q vs the true discounted value of `agent`'s deterministic policy at `starts`
-    states of `dataset_id`, rolled out in the true simulator. Draws no random numbers from the agent or
-    the global generators (the starts come from the env's own seeded sampler), so calling it inside a
-    training run leaves the run's trajectory unchanged."""
+    states of `dataset_id`, rolled out in the true simulator; with `rollout_length` k also at the states
+    the same rollouts reach after k steps, where the agent's own k-step rollouts end: those last-step
+    states are the MuJoCo stand-in for edge-of-reach states, which have no exact labels there.
+    Draws no random numbers from the agent or the global generators (the starts come from the env's own
+    seeded sampler), so calling it inside a training run leaves the run's trajectory unchanged."""
     import gymnasium as gym
 
     import eor_envs  # noqa: F401  (registers the ids)
@@ -49,20 +67,34 @@ def probe_agent(agent, dataset_id: str, starts: int = 1000, horizon: int = 500, 
     from .offline import TASK_PREFIX
 
     task = dataset_id.split("/")[1]
+    k = 0 if rollout_length is None else rollout_length
+    if not 0 <= k < horizon:
+        raise ValueError(f"rollout_length must be in [0, horizon = {horizon}), got {rollout_length}")
     env = gym.make_vec(f"eor/{TASK_PREFIX[task]}Oracle-v0", num_envs=starts, dataset_id=dataset_id,
                        rollout_length=horizon)
+    policy = lambda o: agent.act(o, deterministic=True)  # noqa: E731
     try:
-        obs, ret, steps = true_returns(lambda o: agent.act(o, deterministic=True), env, seed, horizon)
+        v = true_values(policy, env, seed, horizon, at_step=k)
     finally:
         env.close()
-    act = agent.act(obs, deterministic=True)
-    with torch.no_grad():
-        q = agent.q_values(obs, act).min(axis=0)  # [n]: min over the critics, as in the Bellman target
+
+    def min_q(obs):
+        with torch.no_grad():
+            return agent.q_values(obs, policy(obs)).min(axis=0)  # [n]: the min over critics, as in the target
+
+    q = min_q(v["obs0"])
     alpha = float(agent.log_alpha.detach().exp())
-    return {"starts": starts, "horizon": horizon, "q_estimate_mean": float(np.mean(q)),
-            "true_value_mean": float(ret.mean()), "q_error_mean": float(np.mean(q - ret)),
-            "steps_survived_mean": float(steps.mean()), "alpha": alpha,
-            "entropy_bonus_bound": alpha * act.shape[1] * np.log(2.0) / (1 - GAMMA)}
+    out = {"starts": starts, "horizon": horizon, "q_estimate_mean": float(np.mean(q)),
+           "true_value_mean": float(v["v0"].mean()), "q_error_mean": float(np.mean(q - v["v0"])),
+           "steps_survived_mean": float(v["steps"].mean()), "alpha": alpha,
+           "entropy_bonus_bound": alpha * agent.config.act_dim * np.log(2.0) / (1 - GAMMA)}
+    if rollout_length is not None:
+        live = v["alive_k"]
+        q_k = min_q(v["obs_k"][live]) if live.any() else np.full(0, np.nan)
+        out.update(rollout_length=k, alive_at_k=float(live.mean()),
+                   q_estimate_k_mean=float(np.mean(q_k)) if live.any() else float("nan"),
+                   true_value_k_mean=float(v["v_k"][live].mean()) if live.any() else float("nan"))
+    return out
 
 
 def probe_run(run_dir: str | Path, starts: int = 1000, horizon: int = 500, seed: int = 0) -> dict:
@@ -77,7 +109,8 @@ def probe_run(run_dir: str | Path, starts: int = 1000, horizon: int = 500, seed:
     state = load_checkpoint(run_dir / "checkpoint.pt")["mbpo"]
     agent = SAC(SACConfig(**{**state["agent"]["config"], "device": "cpu"}), seed=0)
     agent.load_state_dict(state["agent"])
-    probe = probe_agent(agent, spec["dataset_id"], starts=starts, horizon=horizon, seed=seed)
+    k = spec.get("hyperparameters", {}).get("rollout_length")
+    probe = probe_agent(agent, spec["dataset_id"], starts=starts, horizon=horizon, seed=seed, rollout_length=k)
     return {"run": run_dir.name, "epoch": int(state["epoch"]), **probe}
 
 
@@ -86,4 +119,9 @@ def format_probe(p: dict) -> str:
             f"steps in the true simulator): critic min-Q {p['q_estimate_mean']:.1f}, true value "
             f"{p['true_value_mean']:.1f}, error {p['q_error_mean']:+.1f}; the policy survives "
             f"{p['steps_survived_mean']:.0f} steps on average; alpha {p['alpha']:.3g} (soft-value bonus at most "
-            f"{p['entropy_bonus_bound']:.1f})")
+            f"{p['entropy_bonus_bound']:.1f})"
+            + ("" if "q_estimate_k_mean" not in p else
+               f"; at the states {p['rollout_length']} steps on (where the run's rollouts end; "
+               f"{100 * p['alive_at_k']:.0f} % of the rollouts reach them): critic min-Q {p['q_estimate_k_mean']:.1f}, "
+               f"true value {p['true_value_k_mean']:.1f}, error "
+               f"{p['q_estimate_k_mean'] - p['true_value_k_mean']:+.1f}"))

@@ -117,16 +117,36 @@ def test_cli_trains_and_reports_or_names_the_problem(dataset, tmp_path, capsys):
     assert "model-free" in capsys.readouterr().err
 
 
-def test_true_returns_discount_exactly():
+def test_true_values_discount_exactly():
     import gymnasium as gym
 
-    from agents.offline_probe import GAMMA, true_returns
+    from agents.offline_probe import GAMMA, true_values
 
     env = gym.make_vec("eor/GridWorldRollout-v0", num_envs=5, rollout_length=40)
-    obs, ret, steps = true_returns(lambda o: np.zeros((len(o), 2), np.float32), env, seed=3, horizon=40)
-    reward = np.exp(-0.5 * ((obs - np.array([4.0, 8.0])) ** 2).sum(1))  # standing still: the start's reward
-    np.testing.assert_allclose(ret, reward * (1 - GAMMA ** 40) / (1 - GAMMA), rtol=1e-12)
-    assert (steps == 40).all()
+    v = true_values(lambda o: np.zeros((len(o), 2), np.float32), env, seed=3, horizon=40, at_step=15)
+    reward = np.exp(-0.5 * ((v["obs0"] - np.array([4.0, 8.0])) ** 2).sum(1))  # standing still: the start's reward
+    np.testing.assert_allclose(v["v0"], reward * (1 - GAMMA ** 40) / (1 - GAMMA), rtol=1e-12)
+    np.testing.assert_allclose(v["v_k"], reward * (1 - GAMMA ** 25) / (1 - GAMMA), rtol=1e-12)
+    np.testing.assert_array_equal(v["obs_k"], v["obs0"])
+    assert (v["steps"] == 40).all() and v["alive_k"].all()
+
+
+def test_true_values_at_step_k_follow_the_rollout_and_its_terminations():
+    from agents.offline_probe import true_values
+
+    class Walk:  # a 1-d walk: obs = t, reward 1 per step, rollout i terminates after i + 1 steps
+        def reset(self, seed):
+            self.t = np.zeros(4)
+            return self.t[:, None].copy(), {}
+
+        def step(self, action):
+            self.t += 1
+            return self.t[:, None].copy(), np.ones(4), self.t >= np.arange(4) + 1, np.zeros(4, bool), {}
+
+    v = true_values(lambda o: np.zeros((len(o), 1)), Walk(), seed=0, horizon=10, at_step=2)
+    assert v["steps"].tolist() == [1, 2, 3, 4]
+    assert v["alive_k"].tolist() == [False, False, True, True] and (v["obs_k"][2:, 0] == 2).all()
+    np.testing.assert_allclose(v["v_k"][2:], [1.0, 1 + 0.99])  # rewards from step 2 on: 1 and 2 steps left
 
 
 def test_probe_compares_the_critic_with_true_values(dataset, tiny_model, tmp_path):
@@ -138,6 +158,8 @@ def test_probe_compares_the_critic_with_true_values(dataset, tiny_model, tmp_pat
     assert np.isfinite([p["q_estimate_mean"], p["true_value_mean"], p["q_error_mean"]]).all()
     assert p["q_error_mean"] == pytest.approx(p["q_estimate_mean"] - p["true_value_mean"])
     assert "critic min-Q" in format_probe(p)
+    assert p["rollout_length"] == 5 and 0 <= p["alive_at_k"] <= 1  # the oracle's k: rollout-end states too
+    assert "steps on (where the run's rollouts end" in format_probe(p)
     with pytest.raises(ValueError, match="no critic"):
         probe_run(train_offline(_spec("bc", tiny_model), tmp_path))
 
@@ -147,13 +169,14 @@ def test_the_probe_while_training_logs_the_final_probe_and_changes_nothing(datas
 
     probed = train_offline(_spec("oracle", tiny_model, probe_starts=8, probe_horizon=20), tmp_path / "a")
     plain = train_offline(_spec("oracle", tiny_model, probe_starts=0), tmp_path / "b")
-    probe_cols = ("probe_q", "probe_true", "probe_steps")
+    probe_cols = ("probe_q", "probe_true", "probe_steps", "probe_q_k", "probe_true_k", "probe_alive_k")
     rows = _rows(probed)
     assert [{k: v for k, v in r.items() if k not in probe_cols} for r in rows] == _rows(plain)
     assert all(c not in _rows(plain)[0] for c in probe_cols)
     last = probe_run(probed, starts=8, horizon=20)  # the checkpoint holds the final epoch's agent
     assert float(rows[-1]["probe_q"]) == pytest.approx(last["q_estimate_mean"])
     assert float(rows[-1]["probe_true"]) == pytest.approx(last["true_value_mean"])
+    assert float(rows[-1]["probe_q_k"]) == pytest.approx(last["q_estimate_k_mean"], nan_ok=True)
     # a run made before the probe existed (its spec.json has no probe fields) is still continued
     meta = json.loads((probed / "spec.json").read_text())
     (probed / "spec.json").write_text(json.dumps({k: v for k, v in meta.items() if not k.startswith("probe")}))
