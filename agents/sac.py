@@ -22,6 +22,7 @@ Defaults follow the paper's table 6.
 from __future__ import annotations
 
 import copy
+import hashlib
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -238,7 +239,13 @@ class SAC:
         self.actor_opt.load_state_dict(state["actor_opt"])
         self.critic_opt.load_state_dict(state["critic_opt"])
         self.alpha_opt.load_state_dict(state["alpha_opt"])
-        self.generator.set_state(state["generator"])
+        gen = state["generator"]
+        if gen.numel() == self.generator.get_state().numel():
+            self.generator.set_state(gen)
+        else:  # saved on another device type (CPU Mersenne-Twister vs CUDA Philox state): no exact
+            # continuation exists; seed from the saved state so that loading stays deterministic.
+            digest = hashlib.sha256(gen.cpu().numpy().tobytes()).digest()
+            self.generator.manual_seed(int.from_bytes(digest[:8], "little") >> 1)
         self.num_updates = int(state["num_updates"])
 
     def modules(self) -> dict[str, nn.Module]:

@@ -162,3 +162,18 @@ def test_bf16_on_a_cpu_without_native_bf16_warns(monkeypatch, native):
         SAC(cfg, seed=0)
     slow = [w for w in caught if issubclass(w.category, RuntimeWarning) and "without native bf16" in str(w.message)]
     assert len(slow) == (0 if native else 1)
+
+
+def test_a_state_saved_on_another_device_type_loads_deterministically():
+    # A CUDA generator's state is 16 bytes (Philox seed and offset), a CPU one's 5,056: a checkpoint of a
+    # `--device cuda` run must still load on a CPU (probes, evaluation, resuming elsewhere).
+    a = SAC(_cfg(), seed=5)
+    a.update(_batch())
+    state = a.state_dict()
+    state["generator"] = torch.arange(16, dtype=torch.uint8)  # what a CUDA generator's get_state() looks like
+    b, c = SAC(_cfg(), seed=1), SAC(_cfg(), seed=2)
+    b.load_state_dict(state)
+    c.load_state_dict(state)
+    obs = np.zeros((4, 2))
+    np.testing.assert_array_equal(b.act(obs, deterministic=False), c.act(obs, deterministic=False))
+    np.testing.assert_array_equal(b.act(obs), a.act(obs))  # the weights came across
