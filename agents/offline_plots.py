@@ -67,6 +67,8 @@ def plot_runs(run_dirs: list[str | Path], out: str | Path) -> Path:
     ax_q.set_title("(b) Q: buffer mean (thin); critic vs true value at dataset states")
     ax_e.set_title("(c) overestimation (critic - true): dataset vs k-step states")
     ax_e.axhline(0.0, color="k", lw=0.6)
+    for ax in (ax_q, ax_e):  # a diverging critic spans 10 to 1e5+: linear below 100, logarithmic above
+        ax.set_yscale("symlog", linthresh=100.0)
     for ax in (ax_s, ax_q, ax_e):
         ax.set_xlabel("epoch")
         ax.legend(fontsize=7)
@@ -75,3 +77,19 @@ def plot_runs(run_dirs: list[str | Path], out: str | Path) -> Path:
         fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
     return Path(out)
+
+
+def probe_table(run_dir: str | Path) -> str:
+    """A markdown table of one run's evaluated epochs: score, mean Q at buffer inputs, and the probe's
+    critic vs true value at dataset states and at the states k steps on (where it probed)."""
+    m = read_metrics(Path(run_dir))
+    cols = [("epoch", "epoch", "{:.0f}"), ("score", "score", "{:.1f}"), ("q_mean", "mean Q (buffer)", "{:.1f}"),
+            ("alpha", "alpha", "{:.3g}"), ("probe_q", "critic (data)", "{:.1f}"),
+            ("probe_true", "true (data)", "{:.1f}"),
+            ("probe_q_k", "critic (k on)", "{:.1f}"), ("probe_true_k", "true (k on)", "{:.1f}")]
+    cols = [c for c in cols if c[0] in m]
+    rows = [i for i in range(len(m["epoch"])) if np.isfinite(m.get("score", m["epoch"])[i])]
+    out = ["| " + " | ".join(c[1] for c in cols) + " |", "|---" * len(cols) + "|"]
+    for i in rows:
+        out.append("| " + " | ".join("-" if not np.isfinite(m[k][i]) else f.format(m[k][i]) for k, _, f in cols) + " |")
+    return "\n".join(out)

@@ -71,9 +71,11 @@ def _run(args) -> int:
     if args.probe:
         return _probe(args)
     if args.plot:
-        from .offline_plots import plot_runs
+        from .offline_plots import plot_runs, probe_table
         try:
             print(f"wrote {plot_runs(args.plot, args.figure)}")
+            for run_dir in args.plot:
+                print(f"\n{run_dir}:\n{probe_table(run_dir)}")
         except FileNotFoundError as err:
             print(f"eor train --plot: {err}", file=sys.stderr)
             return 2
