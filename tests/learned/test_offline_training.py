@@ -191,5 +191,8 @@ def test_plot_draws_runs_side_by_side_and_names_a_non_run(dataset, tiny_model, t
     fig = tmp_path / "cmp.png"
     assert main(["train", "--plot", *map(str, runs), "--figure", str(fig)]) == 0
     assert fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and not list(tmp_path.glob(".cmp.png.*"))
+    out = capsys.readouterr().out  # each run's evaluated epochs as a table; the oracle's with its probes
+    assert "| epoch | score | mean Q (buffer) | alpha | critic (data) | true (data) | critic (k on)" in out
+    assert out.count("\n| 2 | ") == 2 and "bc_" in out
     assert main(["train", "--plot", str(tmp_path / "nothing"), "--figure", str(tmp_path / "x.png")]) == 2
     assert "not an `eor train` run directory" in capsys.readouterr().err and not (tmp_path / "x.png").exists()
