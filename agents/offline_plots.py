@@ -24,8 +24,10 @@ from eor_envs.atomic import atomic_path  # noqa: E402
 
 from .gridworld_plots import read_metrics  # noqa: E402
 
-COLORS = {"oracle": "goldenrod", "mopo": "tab:red", "mbpo": "tab:blue", "ravl": "tab:green",
-          "edac": "tab:purple", "sac-n": "tab:brown"}
+# One hue per algorithm; further runs of the same algorithm (other seeds, settings) take the next shade.
+COLORS = {"oracle": ["goldenrod", "saddlebrown", "orange"], "mopo": ["tab:red", "darkred", "salmon"],
+          "mbpo": ["tab:blue", "navy", "lightskyblue"], "ravl": ["tab:green", "darkgreen", "yellowgreen"],
+          "edac": ["tab:purple", "indigo", "plum"], "sac-n": ["tab:brown", "black", "tan"]}
 
 
 def _label(run_dir: Path) -> tuple[str, str]:
@@ -46,8 +48,11 @@ def plot_runs(run_dirs: list[str | Path], out: str | Path) -> Path:
             raise FileNotFoundError(f"{d} is not an `eor train` run directory (no metrics.csv/spec.json)")
         runs.append((*_label(d), read_metrics(d)))
     fig, (ax_s, ax_q, ax_e) = plt.subplots(1, 3, figsize=(16, 4.5))
+    seen: dict[str, int] = {}
     for i, (label, algo, m) in enumerate(runs):
-        color = COLORS.get(algo, f"C{i}")
+        shades = COLORS.get(algo, [f"C{i}"])
+        color = shades[seen.get(algo, 0) % len(shades)]
+        seen[algo] = seen.get(algo, 0) + 1
         ep = m["epoch"]
         ok = np.isfinite(m.get("score", np.full(len(ep), np.nan)))
         ax_s.plot(ep[ok], m["score"][ok], "o-", color=color, label=label, ms=3)
