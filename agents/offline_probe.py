@@ -89,11 +89,12 @@ def probe_agent(agent, dataset_id: str, starts: int = 1000, horizon: int = 500, 
            "steps_survived_mean": float(v["steps"].mean()), "alpha": alpha,
            "entropy_bonus_bound": alpha * agent.config.act_dim * np.log(2.0) / (1 - GAMMA)}
     if rollout_length is not None:
-        live = v["alive_k"]
-        q_k = min_q(v["obs_k"][live]) if live.any() else np.full(0, np.nan)
-        out.update(rollout_length=k, alive_at_k=float(live.mean()),
-                   q_estimate_k_mean=float(np.mean(q_k)) if live.any() else float("nan"),
-                   true_value_k_mean=float(v["v_k"][live].mean()) if live.any() else float("nan"))
+        live = v["alive_k"]  # rollouts that ended before step k have no state there
+        out.update(rollout_length=k, alive_at_k=float(live.mean()), q_estimate_k_mean=float("nan"),
+                   true_value_k_mean=float("nan"))
+        if live.any():
+            out.update(q_estimate_k_mean=float(np.mean(min_q(v["obs_k"][live]))),
+                       true_value_k_mean=float(v["v_k"][live].mean()))
     return out
 
 
