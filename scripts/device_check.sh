@@ -24,6 +24,6 @@ for agent in ("sac", "ravl"):
     for device, epochs in (("cuda", 3), ("cpu", 2)):  # the CPU: all of that machine's cores, torch's default
         spec = replace(preset_spec("paper", agent, k=5, seed=0), epochs=epochs)
         t = time.time()
-        run = run_gridworld(spec, tempfile.mkdtemp(), device=device, resume=False)
+        run_gridworld(spec, tempfile.mkdtemp(), device=device, resume=False)
         print(f"{spec.run_name} on {device}: {(time.time() - t) / spec.epochs:.1f} s per epoch", flush=True)
 PY

@@ -5,7 +5,6 @@ stops and resumes as if uninterrupted, and what a GPU run writes loads on a CPU-
 
 from __future__ import annotations
 
-import csv
 from dataclasses import replace
 
 import numpy as np
@@ -17,17 +16,17 @@ from agents.gridworld import GridRunSpec, run_gridworld
 from agents.sac import SAC, SACConfig
 from eor_envs.evaluation import as_policy
 
+from .test_mbpo_gridworld import _rows
+from .test_sac import _batch as batch
+
 pytestmark = pytest.mark.skipif(not torch.cuda.is_available(), reason="torch sees no CUDA device")
 
 TINY = {"hidden": 32, "layers": 2, "num_rollouts": 256, "updates_per_epoch": 20, "diag_every": 1,
         "checkpoint_every": 1}
 
 
-def _batch(n=256, seed=0, obs_dim=17, act_dim=6):
-    g = torch.Generator().manual_seed(seed)
-    return {"obs": torch.randn(n, obs_dim, generator=g), "act": torch.rand(n, act_dim, generator=g) * 2 - 1,
-            "rew": torch.rand(n, generator=g), "next_obs": torch.randn(n, obs_dim, generator=g),
-            "done": (torch.rand(n, generator=g) < 0.1).float()}
+def _batch(seed=0):
+    return batch(n=256, seed=seed, obs_dim=17, act_dim=6)
 
 
 def _cfg(device, n=10, eta=1.0):
@@ -52,11 +51,6 @@ def test_updates_are_finite_and_same_seed_reproducible(n, eta):
     first = run()
     assert all(np.isfinite(v) for m in first for v in m.values())
     assert run() == first
-
-
-def _rows(path):
-    with open(path, newline="") as f:
-        return [{k: v for k, v in r.items() if k not in ("wall_s", "cpu_s")} for r in csv.DictReader(f)]
 
 
 def test_a_gpu_run_resumes_exactly_and_its_files_load_on_the_cpu(tmp_path):
