@@ -229,6 +229,9 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     # k = 5 is where SAC collapses (3 of 3 seeds): the preset's RAVL there needs its seeds 1, 2 as well, before
     # the long k = 10 run (queued 2026-12-16, not yet run; ~2 min per epoch on one core).
     out += [("paper", replace(_paper("ravl", seed, k=5), epochs=50)) for seed in (1, 2)]
+    # The paper's fix in the paper's setting had 1 seed (parked near mu0 for 110 epochs, alpha rising from
+    # epoch 80): its seeds 1, 2 (~35 s per epoch on one core, ~1.5 h each).
+    out += [("paper", _paper("oracle", seed)) for seed in (1, 2)]
     out += [("paper", _paper("ravl"))]  # ~5 h: spans sessions through its checkpoints where runs/ survives
     return out
 

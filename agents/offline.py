@@ -189,8 +189,9 @@ def train_offline(spec: OfflineSpec, out_dir: str | Path = "runs/offline", devic
 
     from .common.checkpoint import save_checkpoint
     from .common.seeding import limit_threads, seed_everything
+    from .gridworld_diagnostics import DIAG_COLUMNS
     from .mbpo import MBPO, MBPOConfig
-    from .offline_probe import probe_agent
+    from .offline_probe import probe_agent, probe_buffer
 
     limit_threads(threads)
     seed_everything(spec.seed)
@@ -217,7 +218,8 @@ def train_offline(spec: OfflineSpec, out_dir: str | Path = "runs/offline", devic
         probing = spec.probe_starts > 0 and spec.algo != "bc"
         if probing:
             k = hp["rollout_length"]  # None for the model-free algorithms: no rollout-end states
-            cols = ("probe_q", "probe_true", "probe_steps") + (("probe_q_k", "probe_true_k", "probe_alive_k")
+            cols = ("probe_q", "probe_true", "probe_steps") + (("probe_q_k", "probe_true_k", "probe_alive_k",
+                                                                 "edge_share_buffer", *DIAG_COLUMNS)
                                                                 if k is not None else ())
             out.update(dict.fromkeys(cols, float("nan")))
         if row["epoch"] % spec.eval_every == 0 or row["epoch"] == spec.epochs:
@@ -231,6 +233,9 @@ def train_offline(spec: OfflineSpec, out_dir: str | Path = "runs/offline", devic
                 if k is not None:
                     out.update(probe_q_k=p["q_estimate_k_mean"], probe_true_k=p["true_value_k_mean"],
                                probe_alive_k=p["alive_at_k"])
+                    pb = probe_buffer(agent, tr_.buffer.arrays(), spec.dataset_id, spec.probe_starts,
+                                      spec.probe_horizon, seed=spec.seed)
+                    out.update({c: pb[c] for c in ("edge_share_buffer", *DIAG_COLUMNS)})  # `--probe` adds errors' SEs
         out.update(collect_s=tr_.last_collect_s, wall_s=time.time() - t0, cpu_s=time.process_time() - c0)
         if show_progress:
             shown = {k: row[k] for k in ("q_mean", "bc_loss", "alpha", "rollout_reward_mean") if k in row}

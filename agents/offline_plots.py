@@ -5,8 +5,10 @@ evaluations over training; (b) the critic over training: its mean Q at buffer in
 the run probed (`agents.offline_probe`, every evaluation), its min-Q at dataset states (solid, dots) against
 the true discounted value of the same policy from the same states (dashed); (c) that overestimation,
 probe_q - probe_true, at the dataset states (solid) and at the states the same true rollouts reach after
-the run's k steps (dotted: where its rollouts end, the stand-in for edge-of-reach states). A run's true
-value needs the true simulator, which is why (b) and (c) are sparse.
+the run's k steps (dotted: where its rollouts end, the stand-in for edge-of-reach states), and, for runs
+that probed their rollout buffer, at its edge-of-reach next states (thick: the last states of its
+rollouts, never trained on) against its other next states (thin dash-dot). A run's true value needs the
+true simulator, which is why (b) and (c) are sparse.
 """
 
 from __future__ import annotations
@@ -68,9 +70,14 @@ def plot_runs(run_dirs: list[str | Path], out: str | Path) -> Path:
             p = np.isfinite(m["probe_q_k"])
             ax_e.plot(ep[p], m["probe_q_k"][p] - m["probe_true_k"][p], "^:", color=color, ms=4,
                       label=f"{label}: rollout-end states")
+        if "q_err_edge" in m:
+            p = np.isfinite(m["q_err_edge"])
+            ax_e.plot(ep[p], m["q_err_edge"][p], "v-", color=color, ms=4, lw=2.2,
+                      label=f"{label}: buffer edge-of-reach")
+            ax_e.plot(ep[p], m["q_err_other"][p], "-.", color=color, lw=0.9, label=f"{label}: buffer other")
     ax_s.set_title("(a) normalized score (real env)")
     ax_q.set_title("(b) Q: buffer mean (thin); critic vs true value at dataset states")
-    ax_e.set_title("(c) overestimation (critic - true): dataset vs k-step states")
+    ax_e.set_title("(c) overestimation (critic - true): dataset, k-step and buffer states")
     ax_e.axhline(0.0, color="k", lw=0.6)
     for ax in (ax_q, ax_e):  # a diverging critic spans 10 to 1e5+: linear below 100, logarithmic above
         ax.set_yscale("symlog", linthresh=100.0)
@@ -86,12 +93,15 @@ def plot_runs(run_dirs: list[str | Path], out: str | Path) -> Path:
 
 def probe_table(run_dir: str | Path) -> str:
     """A markdown table of one run's evaluated epochs: score, mean Q at buffer inputs, and the probe's
-    critic vs true value at dataset states and at the states k steps on (where it probed)."""
+    critic vs true value at dataset states and at the states k steps on, and its errors and ensemble
+    variances at the buffer's edge-of-reach and other next states (where it probed)."""
     m = read_metrics(Path(run_dir))
     cols = [("epoch", "epoch", "{:.0f}"), ("score", "score", "{:.1f}"), ("q_mean", "mean Q (buffer)", "{:.1f}"),
             ("alpha", "alpha", "{:.3g}"), ("probe_q", "critic (data)", "{:.1f}"),
             ("probe_true", "true (data)", "{:.1f}"),
-            ("probe_q_k", "critic (k on)", "{:.1f}"), ("probe_true_k", "true (k on)", "{:.1f}")]
+            ("probe_q_k", "critic (k on)", "{:.1f}"), ("probe_true_k", "true (k on)", "{:.1f}"),
+            ("q_err_edge", "error (buffer edge)", "{:+.1f}"), ("q_err_other", "error (buffer other)", "{:+.1f}"),
+            ("var_edge", "variance (edge)", "{:.3g}"), ("var_other", "variance (other)", "{:.3g}")]
     cols = [c for c in cols if c[0] in m]
     rows = [i for i in range(len(m["epoch"])) if np.isfinite(m.get("score", m["epoch"])[i])]
     out = ["| " + " | ".join(c[1] for c in cols) + " |", "|---" * len(cols) + "|"]

@@ -13,6 +13,13 @@ MuJoCo has no exact edge-of-reach labels. For model-based runs the probe also me
 states the same true rollouts reach after the run's rollout length k: the last step of a k-step rollout
 from the data, which is where edge-of-reach states lie (they are reachable only there). If the critic's
 error is larger there than at the dataset states, that is the edge-of-reach signature of section 4.
+
+`probe_buffer` measures at the run's own edge-of-reach states instead: the next states in the rollout
+buffer that are never the state of any buffer transition (the last, non-terminal, states of the
+rollouts: in the buffer they are only ever bootstrapped from, never trained on, which is what makes a
+state edge-of-reach in the paper's section 4), against the buffer's other non-terminal next states. A
+learned model's states are put into the true simulator by `TaskSpec.state_from_obs` (root x = 0, on which
+no v5 reward or termination depends). Its columns are the grid world's (`q_err_edge`, `var_edge`, ...).
 """
 
 from __future__ import annotations
@@ -26,13 +33,15 @@ import torch
 GAMMA = 0.99
 
 
-def true_values(policy, env, seed: int, horizon: int, at_step: int = 0) -> dict[str, np.ndarray]:
+def true_values(policy, env, seed: int, horizon: int, at_step: int = 0, options: dict | None = None
+                ) -> dict[str, np.ndarray]:
     """One rollout of `policy` per start of the vector env `env` (autoreset disabled, `rollout_length >=
-    horizon`), from its seeded starts: the start observations `obs0` [n, d], their true discounted returns
-    `v0` [n] and the steps survived `steps` [n]; and, at step `at_step` of the same rollouts, the observations
-    `obs_k` [n, d], the discounted returns from there `v_k` [n] (over the `horizon - at_step` steps left) and
-    `alive_k` [n] (which rollouts were still running then; the others' `obs_k`/`v_k` mean nothing)."""
-    obs, _ = env.reset(seed=seed)
+    horizon`), from its seeded starts (or the explicit states in `options`): the start observations `obs0`
+    [n, d], their true discounted returns `v0` [n] and the steps survived `steps` [n]; and, at step `at_step`
+    of the same rollouts, the observations `obs_k` [n, d], the discounted returns from there `v_k` [n] (over
+    the `horizon - at_step` steps left) and `alive_k` [n] (which rollouts were still running then; the
+    others' `obs_k`/`v_k` mean nothing)."""
+    obs, _ = env.reset(seed=seed, options=options)
     n = len(obs)
     obs0, obs_k = np.array(obs, copy=True), np.array(obs, copy=True)
     rewards = np.zeros((horizon, n))
@@ -60,27 +69,18 @@ def probe_agent(agent, dataset_id: str, starts: int = 1000, horizon: int = 500, 
     states are the MuJoCo stand-in for edge-of-reach states, which have no exact labels there.
     Draws no random numbers from the agent or the global generators (the starts come from the env's own
     seeded sampler), so calling it inside a training run leaves the run's trajectory unchanged."""
-    import gymnasium as gym
-
-    import eor_envs  # noqa: F401  (registers the ids)
-
-    from .offline import TASK_PREFIX
-
-    task = dataset_id.split("/")[1]
     k = 0 if rollout_length is None else rollout_length
     if not 0 <= k < horizon:
         raise ValueError(f"rollout_length must be in [0, horizon = {horizon}), got {rollout_length}")
-    env = gym.make_vec(f"eor/{TASK_PREFIX[task]}Oracle-v0", num_envs=starts, dataset_id=dataset_id,
-                       rollout_length=horizon)
-    policy = lambda o: agent.act(o, deterministic=True)  # noqa: E731
+    policy = _policy(agent)
+    env = _oracle_env(dataset_id, starts, horizon)
     try:
         v = true_values(policy, env, seed, horizon, at_step=k)
     finally:
         env.close()
 
     def min_q(obs):
-        with torch.no_grad():
-            return agent.q_values(obs, policy(obs)).min(axis=0)  # [n]: the min over critics, as in the target
+        return _critic(agent, obs).min(axis=0)  # [n]: the min over critics, as in the target
 
     q = min_q(v["obs0"])
     alpha = float(agent.log_alpha.detach().exp())
@@ -98,8 +98,86 @@ def probe_agent(agent, dataset_id: str, starts: int = 1000, horizon: int = 500, 
     return out
 
 
+def _policy(agent):
+    return lambda o: agent.act(o, deterministic=True)
+
+
+def _critic(agent, obs: np.ndarray) -> np.ndarray:
+    """Every critic's Q(s, pi(s)) [N, n] for the deterministic policy's action."""
+    with torch.no_grad():
+        return agent.q_values(obs, agent.act(obs, deterministic=True))
+
+
+def _oracle_env(dataset_id: str, num_envs: int, horizon: int):
+    import gymnasium as gym
+
+    import eor_envs  # noqa: F401  (registers the ids)
+
+    from .offline import TASK_PREFIX
+
+    return gym.make_vec(f"eor/{TASK_PREFIX[dataset_id.split('/')[1]]}Oracle-v0", num_envs=num_envs,
+                        dataset_id=dataset_id, rollout_length=horizon)
+
+
+def _row_keys(x: np.ndarray) -> np.ndarray:
+    """One opaque key per row of a float32 array [n, d] (its bytes), for exact row matching."""
+    x = np.ascontiguousarray(x, dtype=np.float32)
+    return x.view(np.dtype((np.void, x.itemsize * x.shape[1]))).ravel()
+
+
+def rollout_end_mask(arrays: dict[str, np.ndarray]) -> np.ndarray:
+    """[n] bool: the buffer transitions whose next state is edge-of-reach *for this buffer*: not terminal,
+    and never the state of any buffer transition. A rollout's step t + 1 starts from its step t's next
+    state (the same float32 row), so these are the last states of the rollouts that ran all k steps; the
+    critic is only ever bootstrapped from them, never trained on them."""
+    return ~np.isin(_row_keys(arrays["next_obs"]), _row_keys(arrays["obs"])) & (arrays["done"] == 0)
+
+
+def probe_buffer(agent, arrays: dict[str, np.ndarray], dataset_id: str, num_states: int = 200,
+                 horizon: int = 500, seed: int = 0) -> dict[str, float]:
+    """At up to `num_states` of the buffer's edge-of-reach next states (`rollout_end_mask`) and as many of
+    its other non-terminal next states s': the critics' error min_j Q_j(s', pi(s')) - V^pi(s') against the
+    true value of the deterministic policy rolled out from s' in the true simulator (`q_err_*`, `q_true_*`)
+    and the ensemble variance Var_j Q_j(s', pi(s')) (`var_*`, figure 3's quantity); `edge_share_buffer` is
+    the share of buffer transitions ending at an edge-of-reach state; `q_err_*_se` are standard errors.
+    The grid world's column names (`agents.gridworld_diagnostics.DIAG_COLUMNS`). States are drawn with a
+    generator of `seed`'s own."""
+    from eor_envs.mujoco.tasks import get_task
+
+    edge = rollout_end_mask(arrays)
+    other = ~edge & (arrays["done"] == 0)
+    finite = np.isfinite(arrays["next_obs"]).all(axis=1)  # a learned model's states could be, and are then left out
+    rng = np.random.default_rng(seed)
+    picks = {name: rng.choice(pool, size=min(num_states, len(pool)), replace=False)
+             for name, pool in (("edge", np.flatnonzero(edge & finite)), ("other", np.flatnonzero(other & finite)))}
+    out = {"edge_share_buffer": float(edge.mean()), "diag_edge_states": int(len(picks["edge"]))}
+    states = arrays["next_obs"][np.concatenate(list(picks.values()))].astype(np.float64)
+    out.update({f"{c}_{name}{se}": float("nan") for c, se in (("q_err", ""), ("q_err", "_se"), ("q_true", ""),
+                                                               ("var", "")) for name in picks})
+    if len(states) == 0:
+        return out
+    qpos, qvel = get_task(dataset_id.split("/")[1]).state_from_obs(states)
+    env = _oracle_env(dataset_id, len(states), horizon)
+    try:
+        true = true_values(_policy(agent), env, seed, horizon, options={"qpos": qpos, "qvel": qvel})["v0"]
+    finally:
+        env.close()
+    qs = _critic(agent, states)  # [N, n]
+    var = qs.var(axis=0) if qs.shape[0] > 1 else np.zeros(qs.shape[1])
+    start = 0
+    for name, pick in picks.items():
+        part = slice(start, start + len(pick))
+        start += len(pick)
+        if len(pick):
+            err = qs.min(axis=0)[part] - true[part]
+            out.update({f"q_err_{name}": float(err.mean()), f"q_err_{name}_se": float(err.std() / np.sqrt(len(err))),
+                        f"q_true_{name}": float(true[part].mean()), f"var_{name}": float(var[part].mean())})
+    return out
+
+
 def probe_run(run_dir: str | Path, starts: int = 1000, horizon: int = 500, seed: int = 0) -> dict:
     """`probe_agent` for the agent in a run directory's checkpoint (the run's last saved epoch)."""
+    from agents.common.buffer import EpochReplayBuffer
     from agents.common.checkpoint import load_checkpoint
     from agents.sac import SAC, SACConfig
 
@@ -112,6 +190,10 @@ def probe_run(run_dir: str | Path, starts: int = 1000, horizon: int = 500, seed:
     agent.load_state_dict(state["agent"])
     k = spec.get("hyperparameters", {}).get("rollout_length")
     probe = probe_agent(agent, spec["dataset_id"], starts=starts, horizon=horizon, seed=seed, rollout_length=k)
+    if k is not None:  # a model-based run: its checkpoint holds the rollout buffer
+        buffer = EpochReplayBuffer(agent.config.obs_dim, agent.config.act_dim, state["buffer"]["retain_epochs"])
+        buffer.load_state_dict(state["buffer"])
+        probe.update(probe_buffer(agent, buffer.arrays(), spec["dataset_id"], starts, horizon, seed))
     return {"run": run_dir.name, "epoch": int(state["epoch"]), **probe}
 
 
@@ -125,4 +207,11 @@ def format_probe(p: dict) -> str:
                f"; at the states {p['rollout_length']} steps on (where the run's rollouts end; "
                f"{100 * p['alive_at_k']:.0f} % of the rollouts reach them): critic min-Q {p['q_estimate_k_mean']:.1f}, "
                f"true value {p['true_value_k_mean']:.1f}, error "
-               f"{p['q_estimate_k_mean'] - p['true_value_k_mean']:+.1f}"))
+               f"{p['q_estimate_k_mean'] - p['true_value_k_mean']:+.1f}")
+            + ("" if "q_err_edge" not in p else
+               f"; in the rollout buffer ({100 * p['edge_share_buffer']:.1f} % of its transitions end at an "
+               f"edge-of-reach state, one never trained on): error {p['q_err_edge']:+.1f} (+-{p['q_err_edge_se']:.1f}) "
+               f"at {p['diag_edge_states']} of those states (true value {p['q_true_edge']:.1f}) vs "
+               f"{p['q_err_other']:+.1f} (+-{p['q_err_other_se']:.1f}) at as many of its other "
+               f"next states (true value {p['q_true_other']:.1f}); ensemble variance {p['var_edge']:.3g} vs "
+               f"{p['var_other']:.3g}"))

@@ -135,7 +135,7 @@ def test_true_values_at_step_k_follow_the_rollout_and_its_terminations():
     from agents.offline_probe import true_values
 
     class Walk:  # a 1-d walk: obs = t, reward 1 per step, rollout i terminates after i + 1 steps
-        def reset(self, seed):
+        def reset(self, seed, options=None):
             self.t = np.zeros(4)
             return self.t[:, None].copy(), {}
 
@@ -160,6 +160,9 @@ def test_probe_compares_the_critic_with_true_values(dataset, tiny_model, tmp_pat
     assert "critic min-Q" in format_probe(p)
     assert p["rollout_length"] == 5 and 0 <= p["alive_at_k"] <= 1  # the oracle's k: rollout-end states too
     assert "steps on (where the run's rollouts end" in format_probe(p)
+    assert 0 < p["edge_share_buffer"] <= 0.2 and p["diag_edge_states"] == 8  # k = 5: at most 1 in 5 transitions
+    assert np.isfinite([p["q_err_edge"], p["q_err_other"], p["var_edge"], p["var_other"]]).all()
+    assert "edge-of-reach state, one never trained on" in format_probe(p)
     with pytest.raises(ValueError, match="no critic"):
         probe_run(train_offline(_spec("bc", tiny_model), tmp_path))
 
@@ -169,7 +172,9 @@ def test_the_probe_while_training_logs_the_final_probe_and_changes_nothing(datas
 
     probed = train_offline(_spec("oracle", tiny_model, probe_starts=8, probe_horizon=20), tmp_path / "a")
     plain = train_offline(_spec("oracle", tiny_model, probe_starts=0), tmp_path / "b")
-    probe_cols = ("probe_q", "probe_true", "probe_steps", "probe_q_k", "probe_true_k", "probe_alive_k")
+    probe_cols = ("probe_q", "probe_true", "probe_steps", "probe_q_k", "probe_true_k", "probe_alive_k",
+                  "edge_share_buffer", "q_err_edge", "q_err_other", "q_true_edge", "q_true_other", "var_edge",
+                  "var_other", "diag_edge_states")
     rows = _rows(probed)
     assert [{k: v for k, v in r.items() if k not in probe_cols} for r in rows] == _rows(plain)
     assert all(c not in _rows(plain)[0] for c in probe_cols)
@@ -177,6 +182,9 @@ def test_the_probe_while_training_logs_the_final_probe_and_changes_nothing(datas
     assert float(rows[-1]["probe_q"]) == pytest.approx(last["q_estimate_mean"])
     assert float(rows[-1]["probe_true"]) == pytest.approx(last["true_value_mean"])
     assert float(rows[-1]["probe_q_k"]) == pytest.approx(last["q_estimate_k_mean"], nan_ok=True)
+    for col in ("edge_share_buffer", "q_err_edge", "q_err_other", "var_edge"):  # the buffer probe, too
+        assert float(rows[-1][col]) == pytest.approx(last[col], nan_ok=True)
+    assert float(rows[-1]["edge_share_buffer"]) > 0 and np.isfinite(float(rows[-1]["q_err_edge"]))
     # a run made before the probe existed (its spec.json has no probe fields) is still continued
     meta = json.loads((probed / "spec.json").read_text())
     (probed / "spec.json").write_text(json.dumps({k: v for k, v in meta.items() if not k.startswith("probe")}))
@@ -196,3 +204,63 @@ def test_plot_draws_runs_side_by_side_and_names_a_non_run(dataset, tiny_model, t
     assert out.count("\n| 2 | ") == 2 and "bc_" in out
     assert main(["train", "--plot", str(tmp_path / "nothing"), "--figure", str(tmp_path / "x.png")]) == 2
     assert "not an `eor train` run directory" in capsys.readouterr().err and not (tmp_path / "x.png").exists()
+
+
+def _oracle_rollouts(num: int, k: int, seed: int = 0) -> tuple[dict, np.ndarray]:
+    """Random-action k-step oracle rollouts from the dataset as buffer arrays, and each transition's step."""
+    import gymnasium as gym
+
+    env = gym.make_vec("eor/HopperOracle-v0", num_envs=num, dataset_id=DATASET_ID, rollout_length=k)
+    rng = np.random.default_rng(seed)
+    obs, _ = env.reset(seed=seed)
+    running, parts = np.ones(num, dtype=bool), []
+    while running.any():
+        nxt, rew, term, trunc, info = env.step(rng.uniform(-1, 1, (num, 3)))
+        parts.append((obs[running], nxt[running], term[running], info["rollout_step"][running]))
+        running &= ~(term | trunc)
+        obs = nxt
+    env.close()
+    arrays = {"obs": np.concatenate([p[0] for p in parts]).astype(np.float32),
+              "next_obs": np.concatenate([p[1] for p in parts]).astype(np.float32),
+              "done": np.concatenate([p[2] for p in parts]).astype(np.float32)}
+    return arrays, np.concatenate([p[3] for p in parts])
+
+
+def test_the_buffers_edge_of_reach_states_are_the_last_states_of_full_rollouts(dataset):
+    from agents.offline_probe import rollout_end_mask
+
+    arrays, step = _oracle_rollouts(200, k=5)
+    done = arrays["done"] == 1
+    assert done.any() and (step < 5).any()  # some rollouts end early: their last states are not edge-of-reach
+    np.testing.assert_array_equal(rollout_end_mask(arrays), (step == 5) & ~done)
+    shuffled = {key: v[::-1].copy() for key, v in arrays.items()}  # the buffer's order does not matter
+    np.testing.assert_array_equal(rollout_end_mask(shuffled), ((step == 5) & ~done)[::-1])
+
+
+def test_the_buffer_probe_rolls_the_truth_out_from_the_buffers_own_states(dataset, tiny_model, tmp_path):
+    from agents.common.checkpoint import load_checkpoint
+    from agents.offline_probe import probe_buffer, true_values
+    from agents.sac import SAC, SACConfig
+    from eor_envs.mujoco.tasks import get_task
+
+    run = train_offline(_spec("oracle", tiny_model), tmp_path)
+    state = load_checkpoint(run / "checkpoint.pt")["mbpo"]
+    agent = SAC(SACConfig(**state["agent"]["config"]), seed=0)
+    agent.load_state_dict(state["agent"])
+    arrays, step = _oracle_rollouts(20, k=3, seed=1)
+    p = probe_buffer(agent, arrays, DATASET_ID, num_states=1000, horizon=15, seed=0)
+    alive = arrays["done"] == 0
+    edge, other = (step == 3) & alive, (step < 3) & alive
+    assert p["diag_edge_states"] == edge.sum() and p["edge_share_buffer"] == pytest.approx(edge.mean())
+    # the same true values from the same states, put into the simulator by hand (float64 obs -> state)
+    import gymnasium as gym
+
+    env = gym.make_vec("eor/HopperOracle-v0", num_envs=int(edge.sum()), dataset_id=DATASET_ID, rollout_length=15)
+    qpos, qvel = get_task("hopper").state_from_obs(arrays["next_obs"][edge].astype(np.float64))
+    truth = true_values(lambda o: agent.act(o, deterministic=True), env, 0, 15, options={"qpos": qpos, "qvel": qvel})
+    env.close()
+    assert p["q_true_edge"] == pytest.approx(truth["v0"].mean(), rel=1e-9)
+    q = agent.q_values(arrays["next_obs"][edge], agent.act(arrays["next_obs"][edge], deterministic=True))
+    assert p["q_err_edge"] == pytest.approx((q.min(0) - truth["v0"]).mean(), rel=1e-6)
+    assert p["var_edge"] == pytest.approx(q.var(0).mean(), rel=1e-5)
+    assert p["q_true_other"] > 0 and other.sum() >= 1
