@@ -47,6 +47,8 @@ def add_parser(subparsers, command: str) -> None:
     p.add_argument("--probe-starts", type=int, default=None,
                    help="dataset states the probe starts from (default 1000 with --probe; while training, "
                         "200 at every evaluation; 0: no probe)")
+    p.add_argument("--json", default=None, metavar="FILE",
+                   help="with --probe: also write every run's probe (standard errors included) to FILE")
     p.add_argument("--plot", nargs="+", metavar="RUN_DIR",
                    help="only draw these runs' score and critic-vs-true-value curves into --figure")
     p.add_argument("--figure", default="runs/offline/compare.png", help="where --plot writes its PNG")
@@ -54,14 +56,20 @@ def add_parser(subparsers, command: str) -> None:
 
 
 def _probe(args) -> int:
+    from eor_envs.atomic import atomic_write_json
+
     from .offline_probe import format_probe, probe_run
 
+    probes = []
     for run_dir in args.probe:
         try:
-            print(format_probe(probe_run(run_dir, starts=args.probe_starts or 1000)), flush=True)
+            probes.append(probe_run(run_dir, starts=args.probe_starts or 1000))
         except (ValueError, FileNotFoundError) as err:
             print(f"eor train --probe: {err}", file=sys.stderr)
             return 2
+        print(format_probe(probes[-1]), flush=True)
+    if args.json:  # written only when every run was probed: no half-filled file
+        atomic_write_json(args.json, probes, indent=1)
     return 0
 
 

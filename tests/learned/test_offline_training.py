@@ -167,6 +167,19 @@ def test_probe_compares_the_critic_with_true_values(dataset, tiny_model, tmp_pat
         probe_run(train_offline(_spec("bc", tiny_model), tmp_path))
 
 
+def test_probe_cli_writes_json_only_when_every_run_was_probed(dataset, tiny_model, tmp_path, capsys):
+    from eor_envs.cli import main
+
+    run, out = train_offline(_spec("oracle", tiny_model), tmp_path), tmp_path / "probe.json"
+    assert main(["train", "--probe", str(run), "--probe-starts", "8", "--json", str(out)]) == 0
+    (p,) = json.loads(out.read_text())
+    assert p["run"] == run.name and p["starts"] == 8 and np.isfinite(p["q_err_edge_se"])
+    assert "critic min-Q" in capsys.readouterr().out
+    out.unlink()
+    assert main(["train", "--probe", str(run), str(tmp_path / "nothing"), "--json", str(out)]) == 2
+    assert not out.exists() and not list(tmp_path.glob(".probe.json*"))
+
+
 def test_the_probe_while_training_logs_the_final_probe_and_changes_nothing(dataset, tiny_model, tmp_path):
     from agents.offline_probe import probe_run
 
@@ -201,6 +214,7 @@ def test_plot_draws_runs_side_by_side_and_names_a_non_run(dataset, tiny_model, t
     assert fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and not list(tmp_path.glob(".cmp.png.*"))
     out = capsys.readouterr().out  # each run's evaluated epochs as a table; the oracle's with its probes
     assert "| epoch | score | mean Q (buffer) | alpha | critic (data) | true (data) | critic (k on)" in out
+    assert "| error (buffer edge) | error (buffer other) | variance (edge) | variance (other) |" in out
     assert out.count("\n| 2 | ") == 2 and "bc_" in out
     assert main(["train", "--plot", str(tmp_path / "nothing"), "--figure", str(tmp_path / "x.png")]) == 2
     assert "not an `eor train` run directory" in capsys.readouterr().err and not (tmp_path / "x.png").exists()
