@@ -7,8 +7,9 @@ the true discounted value of the same policy from the same states (dashed); (c) 
 probe_q - probe_true, at the dataset states (solid) and at the states the same true rollouts reach after
 the run's k steps (dotted: where its rollouts end, the stand-in for edge-of-reach states), and, for runs
 that probed their rollout buffer, at its edge-of-reach next states (thick: the last states of its
-rollouts, never trained on) against its other next states (thin dash-dot). A run's true value needs the
-true simulator, which is why (b) and (c) are sparse.
+rollouts, never trained on) against its other next states (thin dash-dot); (d), for those runs, the ratios
+edge-of-reach / other of that error and of the ensemble variance (figure 3's quantity). A run's true value
+needs the true simulator, which is why (b)-(d) are sparse.
 """
 
 from __future__ import annotations
@@ -49,7 +50,9 @@ def plot_runs(run_dirs: list[str | Path], out: str | Path) -> Path:
         if not (d / "metrics.csv").is_file() or not (d / "spec.json").is_file():
             raise FileNotFoundError(f"{d} is not an `eor train` run directory (no metrics.csv/spec.json)")
         runs.append((*_label(d), read_metrics(d)))
-    fig, (ax_s, ax_q, ax_e) = plt.subplots(1, 3, figsize=(16, 4.5))
+    buffer_probed = any("q_err_edge" in m and np.isfinite(m["q_err_edge"]).any() for *_, m in runs)
+    fig, axes = plt.subplots(1, 4 if buffer_probed else 3, figsize=(21 if buffer_probed else 16, 4.5))
+    ax_s, ax_q, ax_e = axes[:3]
     seen: dict[str, int] = {}
     for i, (label, algo, m) in enumerate(runs):
         shades = COLORS.get(algo, [f"C{i}"])
@@ -75,13 +78,20 @@ def plot_runs(run_dirs: list[str | Path], out: str | Path) -> Path:
             ax_e.plot(ep[p], m["q_err_edge"][p], "v-", color=color, ms=4, lw=2.2,
                       label=f"{label}: buffer edge-of-reach")
             ax_e.plot(ep[p], m["q_err_other"][p], "-.", color=color, lw=0.9, label=f"{label}: buffer other")
+            axes[3].plot(ep[p], m["q_err_edge"][p] / m["q_err_other"][p], "v-", color=color, ms=4,
+                         label=f"{label}: error")
+            axes[3].plot(ep[p], m["var_edge"][p] / m["var_other"][p], "o--", color=color, ms=3,
+                         label=f"{label}: ensemble variance")
     ax_s.set_title("(a) normalized score (real env)")
     ax_q.set_title("(b) Q: buffer mean (thin); critic vs true value at dataset states")
-    ax_e.set_title("(c) overestimation (critic - true): dataset, k-step and buffer states")
+    ax_e.set_title("(c) overestimation (critic - true value)")
     ax_e.axhline(0.0, color="k", lw=0.6)
+    if buffer_probed:
+        axes[3].set_title("(d) buffer edge-of-reach / other next states")
+        axes[3].axhline(1.0, color="k", lw=0.6)
     for ax in (ax_q, ax_e):  # a diverging critic spans 10 to 1e5+: linear below 100, logarithmic above
         ax.set_yscale("symlog", linthresh=100.0)
-    for ax in (ax_s, ax_q, ax_e):
+    for ax in axes:
         ax.set_xlabel("epoch")
         ax.legend(fontsize=7)
     fig.tight_layout()
