@@ -108,7 +108,9 @@ def _critic(agent, obs: np.ndarray) -> np.ndarray:
         return agent.q_values(obs, agent.act(obs, deterministic=True))
 
 
-def _oracle_env(dataset_id: str, num_envs: int, horizon: int):
+def _oracle_env(dataset_id: str, num_envs: int, horizon: int, dataset_starts: bool = True):
+    """The true simulator of `dataset_id`'s task; its seeded starts are the dataset's states, or (with
+    `dataset_starts=False`, for callers that reset to explicit states) v5's, which reads no dataset file."""
     import gymnasium as gym
 
     import eor_envs  # noqa: F401  (registers the ids)
@@ -116,7 +118,7 @@ def _oracle_env(dataset_id: str, num_envs: int, horizon: int):
     from .offline import TASK_PREFIX
 
     return gym.make_vec(f"eor/{TASK_PREFIX[dataset_id.split('/')[1]]}Oracle-v0", num_envs=num_envs,
-                        dataset_id=dataset_id, rollout_length=horizon)
+                        dataset_id=dataset_id if dataset_starts else None, rollout_length=horizon)
 
 
 def _row_keys(x: np.ndarray) -> np.ndarray:
@@ -157,7 +159,7 @@ def probe_buffer(agent, arrays: dict[str, np.ndarray], dataset_id: str, num_stat
     if len(states) == 0:
         return out
     qpos, qvel = get_task(dataset_id.split("/")[1]).state_from_obs(states)
-    env = _oracle_env(dataset_id, len(states), horizon)
+    env = _oracle_env(dataset_id, len(states), horizon, dataset_starts=False)  # reset to `states` below
     try:
         true = true_values(_policy(agent), env, seed, horizon, options={"qpos": qpos, "qvel": qvel})["v0"]
     finally:
