@@ -117,4 +117,10 @@ def probe_table(run_dir: str | Path) -> str:
     out = ["| " + " | ".join(c[1] for c in cols) + " |", "|---" * len(cols) + "|"]
     for i in rows:
         out.append("| " + " | ".join("-" if not np.isfinite(m[k][i]) else f.format(m[k][i]) for k, _, f in cols) + " |")
+    if "q_err_edge" in m and (probed := np.isfinite(m["q_err_edge"])).any():
+        n = int(probed.sum())
+        err = int((m["q_err_edge"][probed] > m["q_err_other"][probed]).sum())
+        var = int((m["var_edge"][probed] > m["var_other"][probed]).sum())
+        out.append(f"\nHigher at the buffer's edge-of-reach than at its other next states: the error at {err} of {n} "
+                   f"probes, the ensemble variance at {var} of {n}.")
     return "\n".join(out)

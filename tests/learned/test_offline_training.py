@@ -216,6 +216,11 @@ def test_plot_draws_runs_side_by_side_and_names_a_non_run(dataset, tiny_model, t
     assert "| epoch | score | mean Q (buffer) | alpha | critic (data) | true (data) | critic (k on)" in out
     assert "| error (buffer edge) | error (buffer other) | variance (edge) | variance (other) |" in out
     assert out.count("\n| 2 | ") == 2 and "bc_" in out
+    rows = [r for r in _rows(runs[0]) if r["q_err_edge"] not in ("", "nan")]  # the oracle's probes, counted
+    err = sum(float(r["q_err_edge"]) > float(r["q_err_other"]) for r in rows)
+    var = sum(float(r["var_edge"]) > float(r["var_other"]) for r in rows)
+    assert rows and f"the error at {err} of {len(rows)} probes, the ensemble variance at {var} of {len(rows)}." in out
+    assert out.count("Higher at the buffer's edge-of-reach") == 1  # BC has no buffer probe
     assert main(["train", "--plot", str(tmp_path / "nothing"), "--figure", str(tmp_path / "x.png")]) == 2
     assert "not an `eor train` run directory" in capsys.readouterr().err and not (tmp_path / "x.png").exists()
 
