@@ -18,8 +18,8 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
   k10         the paper's stated k = 10 (width 64, not the paper's 256): the three agents, 50 epochs;
               then SAC-N (N = 10, eta = 0) and RAVL (N = 5, eta = 1), seeds 1, 2, 0; RAVL (N = 10, eta = 1).
   ravl-sweep  RAVL at k = 5: N = 10 eta = 1 first, then N in {3, 10} x eta in {0, 10}, then N in {5, 7} x
-              eta in {0, 1} and eta = 0.1 for N in {3, 10}; at the very end N = 4 x eta in {1, 0} and N = 4 with eta = 1, then 0,
-              seeds 1, 2; 30 epochs, seed 0 unless said.
+              eta in {0, 1} and eta = 0.1 for N in {3, 10}; at the very end N = 4 x eta in {1, 0}, then
+              seeds 1, 2 of N = 4 with eta = 1 and with 0; 30 epochs, seed 0 unless said.
   entropy     target entropy 0 (more exploration than -|A| = -2) for SAC-OraclePatch and RAVL (N=3, eta=1);
               at k = 10 for SAC-OraclePatch and SAC-N (N = 10, eta = 0).
   factors     SAC at k = 5 with 5,000 rollouts, with 250 updates per epoch (width 256 at k = 5: the paper
