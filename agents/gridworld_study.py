@@ -18,8 +18,8 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
   k10         the paper's stated k = 10 (width 64, not the paper's 256): the three agents, 50 epochs;
               then SAC-N (N = 10, eta = 0) and RAVL (N = 5, eta = 1), seeds 1, 2, 0; RAVL (N = 10, eta = 1).
   ravl-sweep  RAVL at k = 5: N = 10 eta = 1 first, then N in {3, 10} x eta in {0, 10}, then N in {5, 7} x
-              eta in {0, 1} and eta = 0.1 for N in {3, 10}; at the very end N = 4 x eta in {1, 0}, then
-              seeds 1, 2 of N = 4 with eta = 1 and with 0; 30 epochs, seed 0 unless said.
+              eta in {0, 1} and eta = 0.1 for N in {3, 10}; at the very end N = 4 x eta in {1, 0}, seeds 0-2
+              (50 epochs); 30 epochs, seed 0 unless said.
   entropy     target entropy 0 (more exploration than -|A| = -2) for SAC-OraclePatch and RAVL (N=3, eta=1);
               at k = 10 for SAC-OraclePatch and SAC-N (N = 10, eta = 0).
   factors     SAC at k = 5 with 5,000 rollouts, with 250 updates per epoch (width 256 at k = 5: the paper
@@ -235,12 +235,11 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     out += [("paper", _paper("oracle", seed)) for seed in (1, 2)]
     out += [("paper", _paper("ravl"))]  # ~5 h: spans sessions through its checkpoints where runs/ survives
     # The k = 5 sweep's boundary (2026-12-17): with eta = 1, N = 3 collapses and N = 5 stays at mu0; without
-    # the diversity term N = 5 heads to a corner (mean Q 34) and N = 10 stays: N = 4 and 7 locate it.
-    out += [("ravl-sweep", replace(_RAVL, num_critics=n, eta=eta, epochs=30)) for n, eta in ((4, 1.0), (4, 0.0))]
-    # N = 4, eta = 1 stayed bounded (seed 0; mean Q 4.9 at 30) where N = 3 collapsed in 3 of 3: its seeds 1, 2.
-    out += [("ravl-sweep", replace(_RAVL, num_critics=4, epochs=30, seed=seed)) for seed in (1, 2)]
-    # ... and without the diversity term (seed 0 headed for a corner, 2.2 % edge-of-reach next states): a pair.
-    out += [("ravl-sweep", replace(_RAVL, num_critics=4, eta=0.0, epochs=30, seed=seed)) for seed in (1, 2)]
+    # the diversity term N = 5 heads to a corner (mean Q 34) and N = 10 stays: N = 4 (and N = 7, above) locate
+    # it. Seed 0 of each eta first, then seeds 1, 2 of each; first run to epoch 30 like the rest of the sweep
+    # (eta = 1 was then bounded in seed 0, at 363 in seed 1, heading out in seed 2), then continued to 50.
+    out += [("ravl-sweep", replace(_RAVL, num_critics=4, eta=eta, epochs=50, seed=seed))
+            for eta, seed in ((1.0, 0), (0.0, 0), (1.0, 1), (1.0, 2), (0.0, 1), (0.0, 2))]
     return out
 
 
