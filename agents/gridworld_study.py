@@ -18,8 +18,8 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
   k10         the paper's stated k = 10 (width 64, not the paper's 256): the three agents, 50 epochs;
               then SAC-N (N = 10, eta = 0) and RAVL (N = 5, eta = 1), seeds 1, 2, 0; RAVL (N = 10, eta = 1).
   ravl-sweep  RAVL at k = 5: N = 10 eta = 1 first, then N in {3, 10} x eta in {0, 10}, then N in {5, 7} x
-              eta in {0, 1} and eta = 0.1 for N in {3, 10}; at the very end N = 4 x eta in {1, 0}, seeds 0-2
-              (50 epochs); 30 epochs, seed 0 unless said.
+              eta in {0, 1} and eta = 0.1 for N in {3, 10}; at the very end N = 4 x eta in {1, 0}, seeds 0-2,
+              and N = 5, eta = 1, seeds 1, 2 (50 epochs); 30 epochs, seed 0 unless said.
   entropy     target entropy 0 (more exploration than -|A| = -2) for SAC-OraclePatch and RAVL (N=3, eta=1);
               at k = 10 for SAC-OraclePatch and SAC-N (N = 10, eta = 0).
   factors     SAC at k = 5 with 5,000 rollouts, with 250 updates per epoch (width 256 at k = 5: the paper
@@ -240,6 +240,8 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     # (eta = 1 was then bounded in seed 0, at 363 in seed 1, heading out in seed 2), then continued to 50.
     out += [("ravl-sweep", replace(_RAVL, num_critics=4, eta=eta, epochs=50, seed=seed))
             for eta, seed in ((1.0, 0), (0.0, 0), (1.0, 1), (1.0, 2), (0.0, 1), (0.0, 2))]
+    # N = 4 with eta = 1 collapsed in 2 of 3 seeds by epoch 50: is N = 5 (bounded in seed 0 at 30) bounded at 50?
+    out += [("ravl-sweep", replace(_RAVL, num_critics=5, eta=1.0, epochs=50, seed=seed)) for seed in (1, 2)]
     return out
 
 
