@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from eor_envs.atomic import atomic_write_bytes
+
 from .gridworld import GridRunSpec, run_gridworld
 
 PRESETS: dict[str, dict] = {
@@ -111,10 +113,16 @@ def plain_words(rows: list[dict], bound: float = 100.0, by: float = OVERESTIMATE
     against the true values (the Q error at the buffer's next states that are not edge-of-reach, where an
     error at the edge has propagated to), not only by the bound: an edge-seeking critic at 70 where every
     true value is 0 overestimates as much as one past 100 does."""
+    def seeds(flags: np.ndarray) -> str:  # a mean over seeds hides a 1-of-2: say how many
+        return f" in {int(flags.sum())} of {len(flags)} seeds" if len(flags) > 1 and not flags.all() else ""
+
     lines = []
     for r in rows:
         score, q = r["_score"].mean(), r["_q"].mean()
         learned = "learned the task" if score >= 50 else ("partly learned" if score >= 10 else "did not learn")
+        if len(r["_score"]) > 1:
+            learned = (f"learned the task in {int((r['_score'] >= 50).sum())} of {len(r['_score'])} seeds; per seed "
+                       f"{', '.join(f'{v:.1f}' for v in r['_score'])}")
         bounded = (f"its mean Q ({q:.0f}) EXCEEDS the bound {bound:.0f} that no true value can exceed"
                    if q > bound else f"its mean Q ({q:.0f}) stays below the bound {bound:.0f}")
         s = f"- {r['agent']}: normalized score {score:.1f} ({learned}); {bounded}"
@@ -129,9 +137,9 @@ def plain_words(rows: list[dict], bound: float = 100.0, by: float = OVERESTIMATE
     def names(agents: list[str]) -> str:
         return ", ".join(agents) if agents else "no agent"
 
-    over = [r["agent"] for r in rows if len(r["_qerr_other"]) and np.nanmean(r["_qerr_other"]) > by]
-    beyond = [r["agent"] for r in rows if r["_q"].mean() > bound]
-    learned = [r["agent"] for r in rows if r["_score"].mean() >= 50]
+    over = [r["agent"] + seeds(r["_qerr_other"] > by) for r in rows if (r["_qerr_other"] > by).any()]
+    beyond = [r["agent"] + seeds(r["_q"] > bound) for r in rows if (r["_q"] > bound).any()]
+    learned = [r["agent"] + seeds(r["_score"] >= 50) for r in rows if (r["_score"] >= 50).any()]
     head = (f"In short: {names(over)} overestimated (estimate above the true value by more than {by:.0f} at the "
             f"buffer's next states); {names(beyond)} went past the bound {bound:.0f} that no true value can "
             f"exceed; {names(learned)} learned the task (score >= 50).")
@@ -163,8 +171,6 @@ def archive_runs(src: Path, dst: Path) -> list[str]:
     checkpoint, which holds the whole buffer) to `dst/<run>/`, each file written atomically; returns the
     runs copied. `results/gridworld/` in the repository is such an archive: run directories are
     git-ignored, so without it a fresh checkout would lose every measured number behind the docs' tables."""
-    from eor_envs.atomic import atomic_write_bytes
-
     copied = []
     for d in sorted(p for p in Path(src).iterdir() if (p / "metrics.csv").is_file() and (p / "spec.json").is_file()):
         for name in ARCHIVED:
@@ -192,9 +198,7 @@ def run_study(args) -> int:
 
 
 def reproduce_gridworld(args) -> int:
-    from eor_envs.gridworld.core import GridWorldParams
-
-    from .gridworld_plots import figure2, figure3, figure4, load_runs
+    from .gridworld_plots import load_runs
 
     out = Path(args.out)
     if args.summarize:
@@ -218,6 +222,14 @@ def reproduce_gridworld(args) -> int:
 
         print(pending_report(out, args.only))
         return 0
+    if args.plot:
+        dirs = [Path(d) for d in args.plot]
+        if missing := [str(d) for d in dirs if not (d / "spec.json").is_file() or not (d / "metrics.csv").is_file()]:
+            raise SystemExit(f"error: not a grid-world run directory (no spec.json/metrics.csv): {', '.join(missing)}")
+        if unfinished := [str(d) for d in dirs if not (d / "history.pt").is_file()]:
+            raise SystemExit(f"error: no history.pt (written when a run finishes; the figures need its final "
+                             f"policy and rollouts): {', '.join(unfinished)}")
+        return write_report(load_runs(dirs), Path(args.figures))
     if args.probe:
         from .gridworld_probe import probe_report
 
@@ -238,9 +250,18 @@ def reproduce_gridworld(args) -> int:
             dirs = pool.map(_worker, jobs, chunksize=1)
     else:
         dirs = [_worker(j) for j in jobs]
-    runs = load_runs([Path(d) for d in dirs])
+    return write_report(load_runs([Path(d) for d in dirs]), out)
+
+
+def write_report(runs: list[dict], out: Path) -> int:
+    """Figures 2-4 per rollout length k and results.md for `runs` (`gridworld_plots.load_runs`) into `out`."""
+    from eor_envs.gridworld.core import GridWorldParams
+
+    from .gridworld_plots import figure2, figure3, figure4
+
+    out.mkdir(parents=True, exist_ok=True)
     report = []
-    for k in sorted({s.k for s in specs}, reverse=True):
+    for k in sorted({r["spec"]["k"] for r in runs}, reverse=True):
         ks = [r for r in runs if r["spec"]["k"] == k]
         groups: dict[str, list[dict]] = {}
         for r in ks:
@@ -259,7 +280,7 @@ def reproduce_gridworld(args) -> int:
             "are edge-of-reach (final); share of buffer "
             "transitions patched (OraclePatch, mean over epochs); mean final state of the evaluation "
             "episodes (goal (4, 8)).\n\n" + "\n".join(report))
-    (out / "results.md").write_text(text)
+    atomic_write_bytes(out / "results.md", text.encode())
     print("\n" + text)
     print(f"Figures: {', '.join(sorted(p.name for p in out.glob('figure*.png')))} in {out}/")
     return 0
@@ -296,4 +317,9 @@ def add_parser(subparsers, command: str) -> None:
     p.add_argument("--probe", nargs="+", metavar="RUN_DIR", default=None,
                    help="only print what each run's critic believes from the start to the goal, against the "
                         "true values (agents.gridworld_probe)")
+    p.add_argument("--plot", nargs="+", metavar="RUN_DIR", default=None,
+                   help="only draw figures 2-4 and results.md for these run directories (e.g. archived study "
+                        "runs under results/gridworld), grouped by k and agent, into --figures")
+    p.add_argument("--figures", metavar="DIR", default="runs/gridworld/plots",
+                   help="where --plot writes (default runs/gridworld/plots)")
     p.set_defaults(func=reproduce_gridworld)

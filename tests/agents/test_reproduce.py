@@ -43,6 +43,25 @@ def test_probe_reports_critic_and_true_values_of_a_run(tmp_path, capsys):
         load_run_agent(tmp_path)
 
 
+def test_plot_draws_figures_and_table_for_given_run_directories(tmp_path, capsys):
+    from agents.gridworld import GridRunSpec, run_gridworld
+
+    base = GridRunSpec(epochs=1, num_rollouts=32, updates_per_epoch=2, checkpoint_every=1, diag_every=1)
+    runs = [run_gridworld(GridRunSpec(**{**base.__dict__, "seed": s}), tmp_path / "runs") for s in (0, 1)]
+    figs = tmp_path / "figs"
+    assert main(["reproduce", "gridworld", "--plot", *map(str, runs), "--figures", str(figs)]) == 0
+    for name in ("figure2_k5.png", "figure3_k5.png", "figure4_k5.png", "results.md"):
+        assert (figs / name).read_bytes(), name
+    assert "| SAC [k=5] | 2 |" in (figs / "results.md").read_text()  # one row, over both seeds
+    assert not list(figs.glob(".*"))  # no temp files left
+    with pytest.raises(SystemExit, match="not a grid-world run directory"):
+        main(["reproduce", "gridworld", "--plot", str(tmp_path), "--figures", str(tmp_path / "x")])
+    (runs[1] / "history.pt").unlink()  # as in a run that has not finished
+    with pytest.raises(SystemExit, match="no history.pt"):
+        main(["reproduce", "gridworld", "--plot", str(runs[1]), "--figures", str(tmp_path / "x")])
+    assert not (tmp_path / "x").exists()
+
+
 def test_gradient_coherence_is_one_for_identical_critics_and_zero_for_opposed_ones():
     import torch
 
@@ -96,3 +115,8 @@ def test_plain_words_judge_overestimation_against_the_true_values_not_only_the_b
     assert head.startswith("In short: SAC, Big overestimated")
     assert "Big went past the bound 100" in head and "Good learned the task" in head
     assert "+70.7 at edge-of-reach next states, +68.8 at the others" in text
+    # over seeds: the head counts the seeds that learned or went past the bound, not the mean's verdict
+    two = _row("Patch", 0.0, 0.0, 0.0, 0.0) | {"_score": np.array([8.4, 99.5]), "_q": np.array([46.5, 150.0])}
+    text = plain_words([two])
+    assert "Patch in 1 of 2 seeds learned the task" in text and "Patch in 1 of 2 seeds went past" in text
+    assert "learned the task in 1 of 2 seeds; per seed 8.4, 99.5" in text
