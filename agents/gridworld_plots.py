@@ -14,11 +14,21 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from eor_envs.atomic import atomic_path  # noqa: E402
 from eor_envs.gridworld.core import GridWorldParams, reach_box, reward  # noqa: E402
 
 from .common.checkpoint import load_checkpoint  # noqa: E402
 
 COLORS = {"sac": "tab:blue", "oracle": "goldenrod", "ravl": "tab:green"}
+
+
+def save_figure(fig, out: str | Path, dpi: int = 110) -> Path:
+    """Write `fig` as PNG to `out` atomically (temp file, then rename: a reader never sees half a figure)
+    and close it."""
+    with atomic_path(out) as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png")
+    plt.close(fig)
+    return Path(out)
 
 
 def read_metrics(run_dir: Path) -> dict[str, np.ndarray]:
@@ -82,8 +92,7 @@ def figure2(groups: dict[str, list[dict]], out: Path, k: int, params: GridWorldP
     ax_r.legend(fontsize=8)
     ax_q.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
+    save_figure(fig, out)
 
 
 def figure3(groups: dict[str, list[dict]], out: Path):
@@ -101,8 +110,7 @@ def figure3(groups: dict[str, list[dict]], out: Path):
         ax.set_title(f"{label}\nVar_j Q_j(s', pi(s')) over training (last bin: >= 99th pct)", fontsize=8)
         ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
+    save_figure(fig, out)
 
 
 def figure4(groups: dict[str, list[dict]], out: Path, k: int, params: GridWorldParams, columns: int = 5):
@@ -122,8 +130,7 @@ def figure4(groups: dict[str, list[dict]], out: Path, k: int, params: GridWorldP
             ax.set_ylim(-k - 4, k + 4)
             ax.set_title(f"{label}\nepoch {e}", fontsize=8)
     fig.tight_layout()
-    fig.savefig(out, dpi=100)
-    plt.close(fig)
+    save_figure(fig, out, dpi=100)
 
 
 def load_runs(run_dirs: list[Path]) -> list[dict]:

@@ -242,6 +242,14 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
             for eta, seed in ((1.0, 0), (0.0, 0), (1.0, 1), (1.0, 2), (0.0, 1), (0.0, 2))]
     # N = 4 with eta = 1 collapsed in 2 of 3 seeds by epoch 50: is N = 5 (bounded in seed 0 at 30) bounded at 50?
     out += [("ravl-sweep", replace(_RAVL, num_critics=5, eta=1.0, epochs=50, seed=seed)) for seed in (1, 2)]
+    # k = 5 has nothing to learn; k = 10 (goal inside the reach) is where a fix must both learn and stay
+    # bounded. There SAC (N = 2) learned in 1 of 3 seeds, N = 3 with eta = 1 collapsed in 3 of 3, and N = 5
+    # (eta = 1) and N = 10 (eta = 0 or 1) parked at mu0 (2026-12-17): the ensembles between, at auto alpha.
+    # Seed 0 of each first; ~10 min per run on one core.
+    sweep10 = [(3, 0.0), (4, 0.0), (4, 1.0), (5, 0.0)]
+    out += [("k10-sweep", replace(k10, num_critics=n, eta=eta, seed=seed))
+            for seed in (0, 1, 2) for n, eta in sweep10]
+    out += [("k10-sweep", replace(k10, num_critics=n, eta=eta)) for n, eta in ((7, 0.0), (7, 1.0), (10, 0.1))]
     return out
 
 

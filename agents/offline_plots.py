@@ -23,9 +23,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from eor_envs.atomic import atomic_path  # noqa: E402
-
-from .gridworld_plots import read_metrics  # noqa: E402
+from .gridworld_plots import read_metrics, save_figure  # noqa: E402
 
 # One hue per algorithm; further runs of the same algorithm (other seeds, settings) take the next shade.
 COLORS = {"oracle": ["goldenrod", "saddlebrown", "orange"], "mopo": ["tab:red", "darkred", "salmon"],
@@ -95,10 +93,7 @@ def plot_runs(run_dirs: list[str | Path], out: str | Path) -> Path:
         ax.set_xlabel("epoch")
         ax.legend(fontsize=7)
     fig.tight_layout()
-    with atomic_path(out) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
-    return Path(out)
+    return save_figure(fig, out)
 
 
 def probe_table(run_dir: str | Path) -> str:
