@@ -97,7 +97,8 @@ def results_table(runs: list[dict]) -> tuple[list[dict], str]:
                      "patched": (fmt(patched * 100, 3) + " %") if len(patched) else "-",
                      "final_state": f"({fmt(last('final_x'))}, {fmt(last('final_y'))})",
                      "_score": last("score"), "_q": last("q_mean"), "_edge": last("edge_share_buffer"),
-                     "_qerr_edge": last("q_err_edge"), "_qerr_other": last("q_err_other")})
+                     "_qerr_edge": last("q_err_edge"), "_qerr_other": last("q_err_other"),
+                     "_alpha": last("alpha"), "_entropy": last("entropy")})
     head = ["agent", "seeds", "epochs", "score", "final_mean_q", "max_mean_q", "q_err_edge", "q_err_other",
             "edge_share", "patched", "final_state"]
     md = "| " + " | ".join(head) + " |\n|" + "---|" * len(head) + "\n"
@@ -106,6 +107,15 @@ def results_table(runs: list[dict]) -> tuple[list[dict], str]:
 
 
 OVERESTIMATE_BY = 10.0  # a tenth of the range [0, 1/(1-gamma)] = [0, 100] that true values lie in
+LEARNED_SCORE = 50.0  # normalized score (100 = optimal, 0 = random) at which a run counts as having learned
+
+
+def overestimates(q_err, alpha, entropy, gamma: float = 0.99, by: float = OVERESTIMATE_BY):
+    """Whether the estimate minus the true value `q_err` exceeds `by` plus the entropy bonus a soft critic
+    adds to the rewards-only true value, ~alpha * H * gamma / (1 - gamma) (13 at a fixed alpha = 0.1 with
+    H ~ 1.36; ~0.1 at auto alpha's typical 1e-3). Elementwise; NaN errors are False (not shown to)."""
+    bonus = np.maximum(0.0, np.nan_to_num(np.asarray(alpha) * np.asarray(entropy))) * gamma / (1.0 - gamma)
+    return np.asarray(q_err) > by + bonus
 
 
 def plain_words(rows: list[dict], bound: float = 100.0, by: float = OVERESTIMATE_BY) -> str:
@@ -119,9 +129,11 @@ def plain_words(rows: list[dict], bound: float = 100.0, by: float = OVERESTIMATE
     lines = []
     for r in rows:
         score, q = r["_score"].mean(), r["_q"].mean()
-        learned = "learned the task" if score >= 50 else ("partly learned" if score >= 10 else "did not learn")
+        learned = ("learned the task" if score >= LEARNED_SCORE
+                   else ("partly learned" if score >= 10 else "did not learn"))
         if len(r["_score"]) > 1:
-            learned = (f"learned the task in {int((r['_score'] >= 50).sum())} of {len(r['_score'])} seeds; per seed "
+            n_learned = int((r["_score"] >= LEARNED_SCORE).sum())
+            learned = (f"learned the task in {n_learned} of {len(r['_score'])} seeds; per seed "
                        f"{', '.join(f'{v:.1f}' for v in r['_score'])}")
         bounded = (f"its mean Q ({q:.0f}) EXCEEDS the bound {bound:.0f} that no true value can exceed"
                    if q > bound else f"its mean Q ({q:.0f}) stays below the bound {bound:.0f}")
@@ -137,13 +149,27 @@ def plain_words(rows: list[dict], bound: float = 100.0, by: float = OVERESTIMATE
     def names(agents: list[str]) -> str:
         return ", ".join(agents) if agents else "no agent"
 
-    over = [r["agent"] + seeds(r["_qerr_other"] > by) for r in rows if (r["_qerr_other"] > by).any()]
+    def over_flags(r):  # per seed; the entropy allowance needs one alpha and entropy per seed
+        alpha, entropy = r.get("_alpha", ()), r.get("_entropy", ())
+        if len(alpha) != len(r["_qerr_other"]) or len(entropy) != len(r["_qerr_other"]):
+            return r["_qerr_other"] > by
+        return overestimates(r["_qerr_other"], alpha, entropy, by=by)
+
+    over = [r["agent"] + seeds(over_flags(r)) for r in rows if over_flags(r).any()]
     beyond = [r["agent"] + seeds(r["_q"] > bound) for r in rows if (r["_q"] > bound).any()]
-    learned = [r["agent"] + seeds(r["_score"] >= 50) for r in rows if (r["_score"] >= 50).any()]
-    head = (f"In short: {names(over)} overestimated (estimate above the true value by more than {by:.0f} at the "
-            f"buffer's next states); {names(beyond)} went past the bound {bound:.0f} that no true value can "
-            f"exceed; {names(learned)} learned the task (score >= 50).")
+    learned = [r["agent"] + seeds(r["_score"] >= LEARNED_SCORE) for r in rows if (r["_score"] >= LEARNED_SCORE).any()]
+    head = (f"In short: {names(over)} overestimated (estimate above the true value by more than {by:.0f}, plus the "
+            f"soft critic's entropy bonus, at the buffer's next states); {names(beyond)} went past the bound "
+            f"{bound:.0f} that no true value can exceed; {names(learned)} learned the task "
+            f"(score >= {LEARNED_SCORE:.0f}).")
     return head + "\n" + "\n".join(lines)
+
+
+def run_label(spec: dict) -> str:
+    """A run's setting in the study tables (its spec.json without the seed)."""
+    tags = "".join(label for _, label in GridRunSpec.from_json(spec).variant_tags())
+    return (f"{spec['label']} w{spec['hidden']} r{spec['num_rollouts']} G{spec['updates_per_epoch']}"
+            f" E{spec['epochs']}{tags}")
 
 
 def summarize(root: Path) -> str:
@@ -155,10 +181,7 @@ def summarize(root: Path) -> str:
     dirs = sorted(d for d in root.iterdir() if (d / "metrics.csv").is_file() and (d / "spec.json").is_file())
     groups: dict[str, list[dict]] = {}
     for d, r in zip(dirs, load_runs(dirs), strict=True):
-        spec = r["spec"]
-        tags = "".join(label for _, label in GridRunSpec.from_json(spec).variant_tags())
-        r["label"] = (f"{spec['label']} w{spec['hidden']} r{spec['num_rollouts']} G{spec['updates_per_epoch']}"
-                      f" E{spec['epochs']}{tags}")
+        r["label"] = run_label(r["spec"])
         groups.setdefault(group_of(d.name), []).append(r)
     return "\n".join(f"#### {g}\n\n{results_table(rs)[1]}" for g, rs in sorted(groups.items()))
 
@@ -203,6 +226,14 @@ def reproduce_gridworld(args) -> int:
     out = Path(args.out)
     if args.summarize:
         print(summarize(out))
+        return 0
+    if args.verdicts:
+        from .study_verdicts import verdict_table
+
+        try:
+            print(verdict_table(out))
+        except (FileNotFoundError, ValueError) as e:
+            raise SystemExit(f"error: {e}") from None
         return 0
     if args.archive:
         runs = archive_runs(out, Path(args.archive))
@@ -305,6 +336,9 @@ def add_parser(subparsers, command: str) -> None:
     p.add_argument("--out", default="runs/gridworld")
     p.add_argument("--no-resume", action="store_true")
     p.add_argument("--summarize", action="store_true", help="only print the table of every run under --out")
+    p.add_argument("--verdicts", action="store_true",
+                   help="only print, per setting of every run under --out, in how many seeds it learned, stayed "
+                        "bounded, overestimated, and did both (agents.study_verdicts)")
     p.add_argument("--pending", action="store_true",
                    help="only list the --preset study runs not yet finished under --out, in the order workers "
                         "take them")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -99,10 +101,10 @@ def test_archive_keeps_what_summarize_and_evaluate_need_without_the_checkpoint(t
     assert summarize(archive) == summarize(runs)
 
 
-def _row(agent: str, score: float, q: float, err_edge: float, err_other: float) -> dict:
+def _row(agent: str, score: float, q: float, err_edge: float, err_other: float, alpha: float = 1e-3) -> dict:
     a = np.array
     return {"agent": agent, "final_state": "(0, 0)", "_score": a([score]), "_q": a([q]), "_edge": a([0.04]),
-            "_qerr_edge": a([err_edge]), "_qerr_other": a([err_other])}
+            "_qerr_edge": a([err_edge]), "_qerr_other": a([err_other]), "_alpha": a([alpha]), "_entropy": a([1.36])}
 
 
 def test_plain_words_judge_overestimation_against_the_true_values_not_only_the_bound():
@@ -120,3 +122,51 @@ def test_plain_words_judge_overestimation_against_the_true_values_not_only_the_b
     text = plain_words([two])
     assert "Patch in 1 of 2 seeds learned the task" in text and "Patch in 1 of 2 seeds went past" in text
     assert "learned the task in 1 of 2 seeds; per seed 8.4, 99.5" in text
+    # a fixed alpha = 0.1 critic sits ~11 above the rewards-only true value at mu0: its entropy bonus
+    # (0.1 * 1.36 * 99 = 13.5), not an overestimate; at auto alpha's 1e-3 the same 11 is one
+    plateau = plain_words([_row("Fixed", -0.1, 11.3, 10.9, 11.3, alpha=0.1), _row("Auto", -0.1, 11.3, 10.9, 11.3)])
+    assert plateau.splitlines()[0].startswith("In short: Auto overestimated")
+
+
+def _write_run(root, name: str, seed: int, scores, q_means, errs, alpha: float = 1e-3, **spec_fields):
+    """A run directory with just what --summarize and --verdicts read (spec.json, metrics.csv)."""
+    from dataclasses import asdict
+
+    from agents.gridworld import GridRunSpec
+
+    spec = GridRunSpec(agent="ravl", k=10, epochs=len(scores), num_critics=4, eta=1.0, seed=seed, **spec_fields)
+    d = root / name
+    d.mkdir(parents=True)
+    (d / "spec.json").write_text(json.dumps({**asdict(spec), "label": spec.label}))
+    lines = ["epoch,score,q_mean,q_err_other,q_err_edge,alpha,entropy"]
+    rows = zip(scores, q_means, errs, strict=True)
+    lines += [f"{i + 1},{s},{q},{e},,{alpha},1.36" for i, (s, q, e) in enumerate(rows)]
+    (d / "metrics.csv").write_text("\n".join(lines) + "\n")
+    return d
+
+
+def test_verdicts_count_seeds_that_learn_stay_bounded_overestimate_and_do_both(tmp_path):
+    from agents.study_verdicts import verdict_table
+
+    # seed 0 learns within [0, 100]; seed 1 learns but its mean Q dipped to -232 on the way (not bounded);
+    # seed 2 stays under the bound while 60 above the true values (edge-seeking, overestimating)
+    _write_run(tmp_path, "a", 0, [10, 99], [50, 90], [-20, -5])
+    _write_run(tmp_path, "b", 1, [10, 98], [-232, 85], [-200, -3])
+    _write_run(tmp_path, "c", 2, [0, 0], [20, 60], [15, 60])
+    _write_run(tmp_path, "d", 0, [0, -0.1], [10, 11.3], [10, 11.3], alpha=0.1, hidden=128)  # entropy plateau
+    table = verdict_table(tmp_path)
+    row = next(line for line in table.splitlines() if "w64" in line)
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[1:7] == ["0,1,2", "2/2/2", "2/3", "2/3", "1/3", "1/3"], cells
+    assert "99, 50..90; 98, -232..85; 0, 20..60" in row
+    plateau = next(line for line in table.splitlines() if "w128" in line)
+    assert [c.strip() for c in plateau.strip("|").split("|")][3:7] == ["0/1", "1/1", "0/1", "0/1"]
+
+
+def test_verdicts_name_a_directory_without_runs(tmp_path):
+    from agents.study_verdicts import verdict_table
+
+    with pytest.raises(FileNotFoundError, match="no runs"):
+        verdict_table(tmp_path)
+    with pytest.raises(SystemExit, match="no run directory"):
+        main(["reproduce", "gridworld", "--verdicts", "--out", str(tmp_path / "missing")])

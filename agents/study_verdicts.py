@@ -1,0 +1,99 @@
+"""Which grid-world settings learn, which stay bounded, and which do both: the study's answer counted per
+seed from each run's metrics.csv (`eor reproduce gridworld --verdicts --out results/gridworld`).
+
+Per run, at its last logged epoch (a run still short of its planned epochs is judged where it stands, and
+its epochs column says so):
+- learned: normalized score >= LEARNED_SCORE (50; 100 = optimal, 0 = random), the plain-words summary's test;
+- bounded: the mean Q at buffer inputs stayed within [-OVERESTIMATE_BY, 1/(1-gamma)] = [-10, 100] over the
+  whole run. True values lie in [0, 100] (0 < r <= 1), so leaving that range, above or below, is a critic
+  that no policy's values explain; 10 below 0 allows for fitting noise around values of ~0;
+- overestimating: at the last epoch the estimate exceeds the true value of the current policy by more than
+  OVERESTIMATE_BY at the buffer's next states (those that are not edge-of-reach; edge-of-reach ones when
+  there are no others): an edge-seeking critic at 70 where every true value is 0 is counted though it
+  stayed under the bound. The true value is of rewards alone, while a soft critic also sums the entropy
+  bonus (`agents.reproduce.overestimates`): that allowance, from the last epoch's alpha and policy entropy,
+  is added to the margin, so a fixed-alpha run is not called overestimating for its entropy plateau;
+- both: learned, bounded and not overestimating.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from eor_envs.gridworld.core import GridWorldParams
+
+from .reproduce import LEARNED_SCORE, OVERESTIMATE_BY, overestimates, run_label
+
+GAMMA = GridWorldParams().gamma
+BOUND = 1.0 / (1.0 - GAMMA)  # 100: rewards lie in (0, 1]
+_AGENT_ORDER = {"sac": 0, "oracle": 1, "ravl": 2}
+
+
+def _last(metrics: dict[str, np.ndarray], key: str) -> float:
+    v = metrics.get(key)
+    v = v[~np.isnan(v)] if v is not None else np.zeros(0)
+    return float(v[-1]) if len(v) else float("nan")
+
+
+def run_verdict(metrics: dict[str, np.ndarray]) -> dict[str, bool | float]:
+    """The four verdicts of one run's metrics (see the module docstring), with the numbers behind them."""
+    q = metrics["q_mean"][~np.isnan(metrics["q_mean"])]
+    if not len(q):
+        raise ValueError("metrics.csv has no q_mean values: the run logged no epoch")
+    score = _last(metrics, "score")
+    err = _last(metrics, "q_err_other")
+    if np.isnan(err):
+        err = _last(metrics, "q_err_edge")
+    learned = bool(score >= LEARNED_SCORE)
+    bounded = bool(q.max() <= BOUND + 1e-9 and q.min() >= -OVERESTIMATE_BY)
+    over = bool(overestimates(err, _last(metrics, "alpha"), _last(metrics, "entropy"), gamma=GAMMA))
+    return {"learned": learned, "bounded": bounded, "overestimating": over,
+            "both": learned and bounded and not over, "score": score, "q_max": float(q.max()),
+            "q_min": float(q.min()), "q_err": err, "epoch": int(_last(metrics, "epoch"))}
+
+
+def verdict_rows(runs: list[dict]) -> list[dict]:
+    """One row per setting (run label without the seed), ordered by k, agent, ensemble size, eta, label."""
+    by: dict[str, list[dict]] = {}
+    for r in runs:
+        by.setdefault(run_label(r["spec"]), []).append(r)
+    rows = []
+    for label, rs in by.items():
+        rs = sorted(rs, key=lambda r: r["spec"]["seed"])
+        vs = [run_verdict(r["metrics"]) for r in rs]
+        spec = rs[0]["spec"]
+
+        def count(key, vs=vs):
+            return f"{sum(v[key] for v in vs)}/{len(vs)}"
+        rows.append({
+            "setting": label, "k": spec["k"], "seeds": ",".join(str(r["spec"]["seed"]) for r in rs),
+            "epochs": "/".join(str(v["epoch"]) for v in vs), "learned": count("learned"),
+            "bounded": count("bounded"), "overestimating": count("overestimating"), "both": count("both"),
+            "per_seed": "; ".join(f"{v['score']:.0f}, {v['q_min']:.0f}..{v['q_max']:.0f}" for v in vs),
+            "_key": (spec["k"], _AGENT_ORDER.get(spec["agent"], 9), spec["num_critics"], spec["eta"], label),
+        })
+    return sorted(rows, key=lambda r: r["_key"])
+
+
+def verdict_table(root: Path) -> str:
+    """The markdown verdict table of every run under `root` (finished or not)."""
+    from .gridworld_plots import load_runs
+
+    root = Path(root)
+    if not root.is_dir():
+        raise FileNotFoundError(f"no run directory {root}")
+    dirs = sorted(d for d in root.iterdir() if (d / "metrics.csv").is_file() and (d / "spec.json").is_file())
+    if not dirs:
+        raise FileNotFoundError(f"no runs (spec.json + metrics.csv) under {root}")
+    rows = verdict_rows(load_runs(dirs))
+    head = ["setting", "seeds", "epochs", "learned", "bounded", "overestimating", "both", "per_seed"]
+    names = {"per_seed": "per seed: score, mean Q min..max", "both": "learned, bounded, not overestimating"}
+    md = (f"Counts are seeds. learned: score >= {LEARNED_SCORE:.0f}; bounded: mean Q within "
+          f"[{-OVERESTIMATE_BY:.0f}, {BOUND:.0f}] throughout; overestimating: estimate - true value > "
+          f"{OVERESTIMATE_BY:.0f} + the soft critic's entropy bonus at the buffer's next states at the end "
+          f"(agents/study_verdicts.py).\n\n")
+    md += "| " + " | ".join(names.get(h, h) for h in head) + " |\n|" + "---|" * len(head) + "\n"
+    md += "".join("| " + " | ".join(str(r[h]) for h in head) + " |\n" for r in rows)
+    return md
