@@ -245,11 +245,14 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     # k = 5 has nothing to learn; k = 10 (goal inside the reach) is where a fix must both learn and stay
     # bounded. There SAC (N = 2) learned in 1 of 3 seeds, N = 3 with eta = 1 collapsed in 3 of 3, and N = 5
     # (eta = 1) and N = 10 (eta = 0 or 1) parked at mu0 (2026-12-17): the ensembles between, at auto alpha.
-    # Seed 0 of each first; ~10 min per run on one core.
+    # Seed 0 of each first; ~5 min per run on one core.
     sweep10 = [(3, 0.0), (4, 0.0), (4, 1.0), (5, 0.0)]
     out += [("k10-sweep", replace(k10, num_critics=n, eta=eta, seed=seed))
             for seed in (0, 1, 2) for n, eta in sweep10]
     out += [("k10-sweep", replace(k10, num_critics=n, eta=eta)) for n, eta in ((7, 0.0), (7, 1.0), (10, 0.1))]
+    # A small diversity weight on the small ensembles (2026-12-17): does eta = 0.1 keep N = 3-5 learning
+    # (as eta = 0 lets N = 3 learn) while damping the collapse eta = 1 does not prevent at N = 3-4?
+    out += [("k10-sweep", replace(k10, num_critics=n, eta=0.1, seed=seed)) for seed in (0, 1, 2) for n in (3, 4, 5)]
     return out
 
 
