@@ -24,7 +24,7 @@ def test_every_study_run_has_its_own_directory_and_group():
     names = [s.run_name for _, s in specs]
     assert len(names) == len(set(names))
     assert {g for g, _ in specs} == {"main-k5", "goal-2,4", "k10", "ravl-sweep", "entropy", "factors",
-                                       "alpha", "retain", "paper"}
+                                       "alpha", "retain", "paper", "k10-sweep"}
     for group, spec in specs:
         assert group_of(spec.run_name) == group
     assert all(group_of(replace(s, seed=0).run_name) == "main-k5" for s in MAIN)  # the demo's runs
