@@ -249,10 +249,13 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     sweep10 = [(3, 0.0), (4, 0.0), (4, 1.0), (5, 0.0)]
     out += [("k10-sweep", replace(k10, num_critics=n, eta=eta, seed=seed))
             for seed in (0, 1, 2) for n, eta in sweep10]
-    out += [("k10-sweep", replace(k10, num_critics=n, eta=eta)) for n, eta in ((7, 0.0), (7, 1.0), (10, 0.1))]
     # A small diversity weight on the small ensembles (2026-12-17): does eta = 0.1 keep N = 3-5 learning
-    # (as eta = 0 lets N = 3 learn) while damping the collapse eta = 1 does not prevent at N = 3-4?
-    out += [("k10-sweep", replace(k10, num_critics=n, eta=0.1, seed=seed)) for seed in (0, 1, 2) for n in (3, 4, 5)]
+    # (as eta = 0 lets N = 3 and 5 learn) while damping the collapse eta = 1 does not prevent at N = 4?
+    small_eta = [("k10-sweep", replace(k10, num_critics=n, eta=0.1, seed=seed))
+                 for seed in (0, 1, 2) for n in (3, 4, 5)]
+    out += small_eta[:3]
+    out += [("k10-sweep", replace(k10, num_critics=n, eta=eta)) for n, eta in ((7, 0.0), (7, 1.0), (10, 0.1))]
+    out += small_eta[3:]
     return out
 
 
