@@ -255,6 +255,8 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
                  for seed in (0, 1, 2) for n in (3, 4, 5)]
     out += small_eta[:3]
     out += [("k10-sweep", replace(k10, num_critics=n, eta=eta)) for n, eta in ((7, 0.0), (7, 1.0), (10, 0.1))]
+    # N = 7 without the term learned in seed 0: its other seeds before the remaining eta = 0.1 seeds.
+    out += [("k10-sweep", replace(k10, num_critics=7, eta=0.0, seed=seed)) for seed in (1, 2)]
     out += small_eta[3:]
     return out
 
