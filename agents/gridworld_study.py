@@ -245,7 +245,7 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     # k = 5 has nothing to learn; k = 10 (goal inside the reach) is where a fix must both learn and stay
     # bounded. There SAC (N = 2) learned in 1 of 3 seeds, N = 3 with eta = 1 collapsed in 3 of 3, and N = 5
     # (eta = 1) and N = 10 (eta = 0 or 1) parked at mu0 (2026-12-17): the ensembles between, at auto alpha.
-    # Seed 0 of each first; ~5 min per run on one core.
+    # Seed 0 of each first; 8-15 min per run on one core (measured 2026-12-17; eta > 0 and larger N slower).
     sweep10 = [(3, 0.0), (4, 0.0), (4, 1.0), (5, 0.0)]
     out += [("k10-sweep", replace(k10, num_critics=n, eta=eta, seed=seed))
             for seed in (0, 1, 2) for n, eta in sweep10]
