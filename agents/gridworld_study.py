@@ -257,6 +257,13 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     out += [("k10-sweep", replace(k10, num_critics=n, eta=eta)) for n, eta in ((7, 0.0), (7, 1.0), (10, 0.1))]
     # N = 7 without the term learned in seed 0: its other seeds before the remaining eta = 0.1 seeds.
     out += [("k10-sweep", replace(k10, num_critics=7, eta=0.0, seed=seed)) for seed in (1, 2)]
+    # The rest of the grid (2026-12-17, third session), seed 0 each, before more seeds of the eta = 0.1
+    # settings that failed in seed 0: eta = 0.01 (a trace of the term on N = 3, which learned in 2 of 3 seeds
+    # without it, and on N = 4, 5); eta = 0.3 (between 0.1 and 1); eta = 10 (the top) at N = 3, 5, 10;
+    # the sizes not yet tried (N = 6, 8, 9, eta = 0); eta = 3 at N = 3, 4.
+    grid = [(3, 0.01), (4, 0.01), (5, 0.01), (3, 0.3), (4, 0.3), (5, 0.3), (3, 10.0), (5, 10.0), (10, 10.0),
+            (6, 0.0), (8, 0.0), (9, 0.0), (3, 3.0), (4, 3.0)]
+    out += [("k10-sweep", replace(k10, num_critics=n, eta=eta)) for n, eta in grid]
     out += small_eta[3:]
     return out
 
