@@ -118,6 +118,24 @@ def test_pending_lists_unfinished_study_runs_in_claim_order(tmp_path):
     assert lines[1].endswith(second.run_name) and f"2/{second.epochs}" in lines[1] and "running" in lines[1]
 
 
+def test_pending_into_a_closed_pipe_exits_quietly(tmp_path):
+    """`eor reproduce gridworld --pending | head`: the reader is gone before the report is written."""
+    import os
+    import subprocess
+    import sys
+
+    read, write = os.pipe()
+    os.close(read)  # every write now fails with EPIPE (Python ignores SIGPIPE)
+    try:
+        proc = subprocess.run([sys.executable, "-m", "eor_envs.cli", "reproduce", "gridworld", "--pending",
+                               "--out", str(tmp_path)], stdout=write, stderr=subprocess.PIPE, text=True,
+                              timeout=120)
+    finally:
+        os.close(write)
+    assert proc.returncode == 141, proc.stderr
+    assert "Traceback" not in proc.stderr and "BrokenPipe" not in proc.stderr, proc.stderr
+
+
 def test_only_selects_by_group_or_run_name_pattern_in_study_order(tmp_path):
     specs = study_specs()
     alpha = [s for g, s in specs if g == "alpha"]
