@@ -263,7 +263,13 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     # the sizes not yet tried (N = 6, 8, 9, eta = 0); eta = 3 at N = 3, 4.
     grid = [(3, 0.01), (4, 0.01), (5, 0.01), (3, 0.3), (4, 0.3), (5, 0.3), (3, 10.0), (5, 10.0), (10, 10.0),
             (6, 0.0), (8, 0.0), (9, 0.0), (3, 3.0), (4, 3.0)]
-    out += [("k10-sweep", replace(k10, num_critics=n, eta=eta)) for n, eta in grid]
+    out += [("k10-sweep", replace(k10, num_critics=n, eta=eta)) for n, eta in grid[:3]]
+    # N = 3 and 4 with eta = 0.01 learned in seed 0 (score ~99, mean Q ~72 at epoch 40): the first runs with the
+    # diversity term to learn at k = 10 with auto alpha. Their seeds 1, 2 first, then eta = 0.03 (between the
+    # 0.01 that learned and the 0.1 that did not), then the rest of the grid.
+    out += [("k10-sweep", replace(k10, num_critics=n, eta=0.01, seed=seed)) for seed in (1, 2) for n in (3, 4, 5)]
+    out += [("k10-sweep", replace(k10, num_critics=n, eta=0.03)) for n in (3, 4)]
+    out += [("k10-sweep", replace(k10, num_critics=n, eta=eta)) for n, eta in grid[3:]]
     out += small_eta[3:]
     return out
 

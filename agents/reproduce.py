@@ -18,7 +18,9 @@ Runs resume from their checkpoints (`--no-resume` to start over).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import multiprocessing as mp
+import signal
 from pathlib import Path
 
 import numpy as np
@@ -203,6 +205,23 @@ def archive_runs(src: Path, dst: Path) -> list[str]:
     return copied
 
 
+@contextlib.contextmanager
+def _pool(jobs: int):
+    """A spawn Pool of `jobs` processes that `kill PID` of this process takes down with it: SIGTERM's default
+    action ends the parent at once and leaves the pool's children training as orphans (a run then has two
+    trainers once a new worker takes its claim over); as SystemExit it unwinds through the Pool's exit,
+    which terminates them. A terminated child's claim names a dead process, so the next worker takes it."""
+    def _exit(signum, frame):
+        raise SystemExit(128 + signum)
+
+    previous = signal.signal(signal.SIGTERM, _exit)
+    try:
+        with mp.get_context("spawn").Pool(jobs) as pool:
+            yield pool
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def _study_worker(job) -> int:
     from .gridworld_study import run_worker
 
@@ -213,7 +232,7 @@ def run_study(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     print(f"eor reproduce gridworld --preset study: {args.jobs} worker(s) into {out}/ (see agents/gridworld_study.py)")
-    with mp.get_context("spawn").Pool(args.jobs) as pool:
+    with _pool(args.jobs) as pool:
         trained = pool.map(_study_worker, [(out, args.device, args.only)] * args.jobs, chunksize=1)
     print(f"trained {sum(trained)} run(s) in this call\n")
     print(summarize(out))
@@ -277,7 +296,7 @@ def reproduce_gridworld(args) -> int:
     # Longest runs first, so that with 2 workers the two lanes finish close together.
     jobs = [(s, out, args.device, not args.no_resume) for s in sorted(specs, key=_cost, reverse=True)]
     if args.jobs > 1 and len(jobs) > 1:
-        with mp.get_context("spawn").Pool(min(args.jobs, len(jobs))) as pool:
+        with _pool(min(args.jobs, len(jobs))) as pool:
             dirs = pool.map(_worker, jobs, chunksize=1)
     else:
         dirs = [_worker(j) for j in jobs]

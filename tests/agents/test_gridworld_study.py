@@ -136,6 +136,44 @@ def test_pending_into_a_closed_pipe_exits_quietly(tmp_path):
     assert "Traceback" not in proc.stderr and "BrokenPipe" not in proc.stderr, proc.stderr
 
 
+def test_kill_of_a_study_worker_ends_the_children_training_its_runs(tmp_path):
+    """`kill PID` of `eor reproduce gridworld --preset study --jobs 2` must not leave its pool's processes
+    training: a later worker would take their claims over and two processes would write one run."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-m", "eor_envs.cli", "reproduce", "gridworld", "--preset", "study",
+                             "--jobs", "2", "--only", "k10-sweep", "--out", str(tmp_path)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while len(claims := list(tmp_path.glob("*/claim"))) < 2:
+        assert proc.poll() is None and time.monotonic() < deadline, proc.stderr and proc.stderr.read()
+        time.sleep(0.2)
+    time.sleep(0.5)  # both claims written in full
+    children = [json.loads(c.read_text())["pid"] for c in claims]
+    assert proc.pid not in children
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=60) != 0
+
+    def alive(pid: int) -> bool:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        return True
+
+    deadline = time.monotonic() + 30
+    while any(alive(pid) for pid in children) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    left = [pid for pid in children if alive(pid)]
+    for pid in left:  # do not leave them training on the machine if the test fails
+        os.kill(pid, signal.SIGKILL)
+    assert not left, f"worker processes {left} outlived the killed study"
+
+
 def test_only_selects_by_group_or_run_name_pattern_in_study_order(tmp_path):
     specs = study_specs()
     alpha = [s for g, s in specs if g == "alpha"]
