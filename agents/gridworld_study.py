@@ -45,6 +45,9 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               at the end SAC seeds 1, 2; then the preset's k = 5 half (SAC seeds 0-2, SAC-OraclePatch and the
               preset's RAVL, N = 10, eta = 1; then SAC-OraclePatch seeds 1, 2: the first 50 of the preset's 150
               epochs each), RAVL at k = 5 seeds 1, 2 (50 epochs), RAVL at k = 10.
+  k10-sweep   RAVL's N and eta at k = 10 (the k10 group's setting: width 64, auto alpha, 50 epochs): N in
+              {3, 4, 5, 7} without the term (eta = 0, 3 seeds), N = 4 with eta = 1 (3 seeds), eta = 0.1 at N = 3-5,
+              7 and 10, then eta = 0.01 at N = 3-5 (3 seeds), 0.03, 0.3, 3 and 10 and N = 6, 8, 9 (seed 0).
 """
 
 from __future__ import annotations
