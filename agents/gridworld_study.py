@@ -48,6 +48,7 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
   k10-sweep   RAVL's N and eta at k = 10 (the k10 group's setting: width 64, auto alpha, 50 epochs): N in
               {3, 4, 5, 7} without the term (eta = 0, 3 seeds), N = 4 with eta = 1 (3 seeds), eta = 0.1 at N = 3-5,
               7 and 10, then eta = 0.01 at N = 3-5 (3 seeds), 0.03, 0.3, 3 and 10 and N = 6, 8, 9 (seed 0).
+              (eta = 0.01 at N = 3, 4 at k = 5 are in ravl-sweep.)
 """
 
 from __future__ import annotations
@@ -271,6 +272,9 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     # diversity term to learn at k = 10 with auto alpha. Their seeds 1, 2 first, then eta = 0.03 (between the
     # 0.01 that learned and the 0.1 that did not), then the rest of the grid.
     out += [("k10-sweep", replace(k10, num_critics=n, eta=0.01, seed=seed)) for seed in (1, 2) for n in (3, 4, 5)]
+    # The same small weight at k = 5 (the demo's setting, 40 epochs), where SAC collapses in 3 of 3 seeds and the
+    # demo's RAVL (N = 3, eta = 1) too: does eta = 0.01 stay bounded there?
+    out += [("ravl-sweep", replace(_RAVL, num_critics=n, eta=0.01)) for n in (3, 4)]
     out += [("k10-sweep", replace(k10, num_critics=n, eta=0.03)) for n in (3, 4)]
     out += [("k10-sweep", replace(k10, num_critics=n, eta=eta)) for n, eta in grid[3:]]
     out += small_eta[3:]
