@@ -37,6 +37,10 @@ def load_run_agent(run_dir: str | Path) -> tuple[SAC, dict, int]:
     spec_path = run_dir / "spec.json"
     if not spec_path.is_file():
         raise FileNotFoundError(f"{run_dir} is not a grid-world run directory (no spec.json)")
+    if not (run_dir / "checkpoint.pt").is_file():
+        raise FileNotFoundError(f"{run_dir} has no checkpoint.pt, which holds the critics --probe reads (an archived "
+                                f"run, e.g. under results/gridworld, keeps only its policy): probe the run's "
+                                f"directory under runs/gridworld, or rerun it there")
     state = load_checkpoint(run_dir / "checkpoint.pt")
     if not isinstance(state, dict) or "agent" not in state.get("mbpo", {}):
         raise ValueError(f"{run_dir / 'checkpoint.pt'} is not a grid-world run checkpoint (no mbpo.agent)")

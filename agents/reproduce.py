@@ -283,7 +283,10 @@ def reproduce_gridworld(args) -> int:
     if args.probe:
         from .gridworld_probe import probe_report
 
-        print("\n\n".join(probe_report(d) for d in args.probe))
+        try:
+            print("\n\n".join(probe_report(d) for d in args.probe))
+        except (FileNotFoundError, ValueError) as e:
+            raise SystemExit(f"error: {e}") from None
         return 0
     if args.preset == "study":
         return run_study(args)

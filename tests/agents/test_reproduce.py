@@ -43,6 +43,9 @@ def test_probe_reports_critic_and_true_values_of_a_run(tmp_path, capsys):
     assert "toward goal" in capsys.readouterr().out
     with pytest.raises(FileNotFoundError, match="spec.json"):
         load_run_agent(tmp_path)
+    (run / "checkpoint.pt").unlink()  # as an archived run (results/gridworld): policy, no critics
+    with pytest.raises(SystemExit, match="no checkpoint.pt.*archived"):
+        main(["reproduce", "gridworld", "--probe", str(run)])
 
 
 def test_plot_draws_figures_and_table_for_given_run_directories(tmp_path, capsys):
