@@ -276,6 +276,8 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     # demo's RAVL (N = 3, eta = 1) too: does eta = 0.01 stay bounded there?
     out += [("ravl-sweep", replace(_RAVL, num_critics=n, eta=0.01)) for n in (3, 4)]
     out += [("k10-sweep", replace(k10, num_critics=n, eta=0.03)) for n in (3, 4)]
+    # N = 3 with eta = 0.03 learned in seed 0 as well (score 96, mean Q 71): its seeds 1, 2 before the wider grid.
+    out += [("k10-sweep", replace(k10, num_critics=3, eta=0.03, seed=seed)) for seed in (1, 2)]
     out += [("k10-sweep", replace(k10, num_critics=n, eta=eta)) for n, eta in grid[3:]]
     out += small_eta[3:]
     return out
