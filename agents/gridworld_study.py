@@ -47,7 +47,8 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               epochs each), RAVL at k = 5 seeds 1, 2 (50 epochs), RAVL at k = 10.
   k10-sweep   RAVL's N and eta at k = 10 (the k10 group's setting: width 64, auto alpha, 50 epochs): N in
               {3, 4, 5, 7} without the term (eta = 0, 3 seeds), N = 4 with eta = 1 (3 seeds), eta = 0.1 at N = 3-5,
-              7 and 10, then eta = 0.01 at N = 3-5 (3 seeds), 0.03, 0.3, 3 and 10 and N = 6, 8, 9 (seed 0).
+              7 and 10, then eta = 0.01 at N = 3-5 and 0.03 at N = 3 (3 seeds), 0.03 at N = 4, 0.3, 3 and 10
+              and N = 6, 8, 9 (seed 0).
               (eta = 0.01 at N = 3, 4 at k = 5 are in ravl-sweep.)
 """
 

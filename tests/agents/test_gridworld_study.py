@@ -150,7 +150,9 @@ def test_kill_of_a_study_worker_ends_the_children_training_its_runs(tmp_path):
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while len(claims := list(tmp_path.glob("*/claim"))) < 2:
-        assert proc.poll() is None and time.monotonic() < deadline, proc.stderr and proc.stderr.read()
+        if proc.poll() is not None or time.monotonic() > deadline:
+            proc.kill()  # before reading its stderr, which would otherwise block while it runs
+            pytest.fail(f"the study did not start two runs: {proc.communicate()[1]}")
         time.sleep(0.2)
     time.sleep(0.5)  # both claims written in full
     children = [json.loads(c.read_text())["pid"] for c in claims]
