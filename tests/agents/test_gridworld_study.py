@@ -4,7 +4,12 @@ finished runs skipped; scores for the goal-position factor."""
 from __future__ import annotations
 
 import json
+import os
+import signal
 import socket
+import subprocess
+import sys
+import time
 from dataclasses import replace
 
 import numpy as np
@@ -120,10 +125,6 @@ def test_pending_lists_unfinished_study_runs_in_claim_order(tmp_path):
 
 def test_pending_into_a_closed_pipe_exits_quietly(tmp_path):
     """`eor reproduce gridworld --pending | head`: the reader is gone before the report is written."""
-    import os
-    import subprocess
-    import sys
-
     read, write = os.pipe()
     os.close(read)  # every write now fails with EPIPE (Python ignores SIGPIPE)
     try:
@@ -139,12 +140,6 @@ def test_pending_into_a_closed_pipe_exits_quietly(tmp_path):
 def test_kill_of_a_study_worker_ends_the_children_training_its_runs(tmp_path):
     """`kill PID` of `eor reproduce gridworld --preset study --jobs 2` must not leave its pool's processes
     training: a later worker would take their claims over and two processes would write one run."""
-    import os
-    import signal
-    import subprocess
-    import sys
-    import time
-
     proc = subprocess.Popen([sys.executable, "-m", "eor_envs.cli", "reproduce", "gridworld", "--preset", "study",
                              "--jobs", "2", "--only", "k10-sweep", "--out", str(tmp_path)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
