@@ -279,6 +279,12 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     out += [("k10-sweep", replace(k10, num_critics=n, eta=0.03)) for n in (3, 4)]
     # N = 3 with eta = 0.03 learned in seed 0 as well (score 96, mean Q 71): its seeds 1, 2 before the wider grid.
     out += [("k10-sweep", replace(k10, num_critics=3, eta=0.03, seed=seed)) for seed in (1, 2)]
+    # (2026-12-17, fourth session) eta = 0.01 is the sweep's tuned 2-D weight and becomes the demo's RAVL: its
+    # k = 5 seeds 1, 2 (is it bounded in 3 of 3 where eta = 1 collapsed in 3 of 3?), then seeds 3-5 of N = 3 at
+    # k = 10 with and without the term (2 of 3 learned either way: more seeds to separate them), before the
+    # rest of the grid (whose first two runs were partly done).
+    out += [("ravl-sweep", replace(_RAVL, eta=0.01, seed=seed)) for seed in (1, 2)]
+    out += [("k10-sweep", replace(k10, num_critics=3, eta=eta, seed=seed)) for seed in (3, 4, 5) for eta in (0.01, 0.0)]
     out += [("k10-sweep", replace(k10, num_critics=n, eta=eta)) for n, eta in grid[3:]]
     out += small_eta[3:]
     return out
