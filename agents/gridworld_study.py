@@ -311,11 +311,14 @@ def select(specs: list[tuple[str, GridRunSpec]], only: Sequence[str] = ()) -> li
     return picked
 
 
-def run_worker(out: str | Path, device: str = "cpu", only: Sequence[str] = ()) -> int:
+def run_worker(out: str | Path, device: str = "cpu", only: Sequence[str] = (),
+               finished_in: str | Path | None = None) -> int:
     """Train claimed study runs (those matching `only`, see `select`) until none is left; returns how many
-    this worker trained."""
+    this worker trained. Runs finished in the archive `finished_in` (an `--archive` copy such as
+    results/gridworld) count as finished: a machine whose runs/ was lost does not train them again."""
     out = Path(out)
-    specs = [s for _, s in select(study_specs(), only)]  # the seed-0 main-k5 runs are the demo's (`make demo`)
+    specs = [s for _, s in select(study_specs(), only)  # the seed-0 main-k5 runs are the demo's (`make demo`)
+             if not _archived(finished_in, s)]
     done = 0
     while (spec := claim_next(out, specs)) is not None:
         try:
@@ -335,22 +338,35 @@ def _finished(run_dir: Path, spec: GridRunSpec) -> bool:
     return (run_dir / "history.pt").is_file() and _epochs_done(run_dir) >= spec.epochs
 
 
-def pending_report(out: str | Path, only: Sequence[str] = ()) -> str:
-    """The study runs a worker would still train (those matching `only`, see `select`), in the order it
-    claims them: what a session starting workers is about to spend its cores on (`--pending`)."""
+def _archived(finished_in: str | Path | None, spec: GridRunSpec) -> bool:
+    return finished_in is not None and _finished(Path(finished_in) / spec.run_name, spec)
+
+
+def pending_report(out: str | Path, only: Sequence[str] = (), finished_in: str | Path | None = None) -> str:
+    """The study runs a worker would still train (those matching `only`, see `select`; runs finished in
+    `finished_in` excluded, as `run_worker` skips them), in the order it claims them: what a session
+    starting workers is about to spend its cores on (`--pending`). A run the archive holds only part of is
+    listed with the archive's epochs: an archive keeps no checkpoint, so the run starts over."""
     out, specs = Path(out), select(study_specs(), only)
-    rows = []
+    rows, archived = [], 0
     for group, spec in specs:
         run_dir = out / spec.run_name
         if _finished(run_dir, spec):
             continue
+        if _archived(finished_in, spec):
+            archived += 1
+            continue
         claim = run_dir / "claim"
         state = "running" if claim.exists() and _alive(claim) else "waiting"
+        part = _epochs_done(Path(finished_in) / spec.run_name) if finished_in is not None else 0
+        note = f"  (archived: {part} epochs, no checkpoint)" if part > _epochs_done(run_dir) else ""
         rows.append(f"{len(rows) + 1:>3}  {group:<11} {_epochs_done(run_dir):>3}/{spec.epochs:<3} {state:<8} "
-                    f"{spec.run_name}")
+                    f"{spec.run_name}{note}")
     total = len(specs)
-    head = f"{len(rows)} of {total} study runs not finished under {out}/ (claim order; epochs done/total):"
-    return "\n".join([head, *rows]) if rows else f"all {total} study runs under {out}/ are finished"
+    where = f"{out}/" + (f" or archived in {finished_in}/" if finished_in is not None else "")
+    head = f"{len(rows)} of {total} study runs not finished under {where} (claim order; epochs done/total):"
+    tail = [f"({archived} finished in the archive {finished_in}/ are not listed)"] if archived else []
+    return "\n".join([head, *rows, *tail]) if rows else f"all {total} study runs under {where} are finished"
 
 
 def _alive(claim: Path) -> bool:

@@ -232,12 +232,18 @@ def _study_worker(job) -> int:
     return run_worker(*job)
 
 
+def _finished_in(args) -> Path | None:
+    """The archive whose finished runs the study skips (`--finished-in`; 'none' for no archive)."""
+    return None if args.finished_in.lower() == "none" else Path(args.finished_in)
+
+
 def run_study(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     print(f"eor reproduce gridworld --preset study: {args.jobs} worker(s) into {out}/ (see agents/gridworld_study.py)")
     with _pool(args.jobs) as pool:
-        trained = pool.map(_study_worker, [(out, args.device, args.only)] * args.jobs, chunksize=1)
+        trained = pool.map(_study_worker, [(out, args.device, args.only, _finished_in(args))] * args.jobs,
+                           chunksize=1)
     print(f"trained {sum(trained)} run(s) in this call\n")
     print(summarize(out))
     return 0
@@ -274,7 +280,7 @@ def reproduce_gridworld(args) -> int:
     if args.pending:
         from .gridworld_study import pending_report
 
-        print(pending_report(out, args.only))
+        print(pending_report(out, args.only, _finished_in(args)))
         return 0
     if args.plot:
         dirs = [Path(d) for d in args.plot]
@@ -371,6 +377,10 @@ def add_parser(subparsers, command: str) -> None:
     p.add_argument("--archive", metavar="DIR", default=None,
                    help="only copy every run's spec, metrics, history and final policy (not its checkpoint) "
                         "from --out into DIR, e.g. results/gridworld (then --summarize --out DIR works there)")
+    p.add_argument("--finished-in", metavar="DIR", default="results/gridworld",
+                   help="with --preset study or --pending: runs finished in this archive (an --archive copy) "
+                        "count as finished and are not trained again (default results/gridworld; 'none' "
+                        "retrains them)")
     p.add_argument("--only", action="append", default=[], metavar="PATTERN",
                    help="with --preset study or --pending: only the study runs whose group or run name matches "
                         "this shell pattern (repeatable), e.g. --only alpha --only 'ravl_k10_*_ret50'")

@@ -15,6 +15,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+import agents.gridworld_study as gridworld_study
 from agents.gridworld import GridRunSpec
 from agents.gridworld_diagnostics import normalized_score
 from agents.gridworld_study import MAIN, claim_next, group_of, pending_report, release, select, study_specs
@@ -121,6 +122,40 @@ def test_pending_lists_unfinished_study_runs_in_claim_order(tmp_path):
     assert lines[0].startswith(f"{len(specs) - 1} of {len(specs)} ")
     assert all(not line.endswith(first.run_name) for line in lines)
     assert lines[1].endswith(second.run_name) and f"2/{second.epochs}" in lines[1] and "running" in lines[1]
+
+
+def _write_run(run_dir, epochs: int, finished: bool = True):
+    run_dir.mkdir(parents=True)
+    (run_dir / "metrics.csv").write_text("epoch\n" + "".join(f"{e}\n" for e in range(1, epochs + 1)))
+    if finished:
+        (run_dir / "history.pt").write_bytes(b"x")
+
+
+def test_runs_finished_in_the_archive_are_neither_pending_nor_trained_again(tmp_path, monkeypatch):
+    """A machine whose runs/ was lost: the runs archived in results/gridworld count as finished; one the
+    archive holds only part of is listed (it starts over: an archive keeps no checkpoint)."""
+    out, archive = tmp_path / "runs", tmp_path / "results"
+    alpha = [s for g, s in study_specs() if g == "alpha"]
+    _write_run(archive / alpha[0].run_name, alpha[0].epochs)
+    _write_run(archive / alpha[1].run_name, 3, finished=False)
+    lines = pending_report(out, ["alpha"], finished_in=archive).splitlines()
+    assert lines[0].startswith(f"{len(alpha) - 1} of {len(alpha)} ")
+    assert [line.split()[4] for line in lines[1:-1]] == [s.run_name for s in alpha[1:]]
+    assert lines[1].endswith(f"{alpha[1].run_name}  (archived: 3 epochs, no checkpoint)")
+    assert lines[-1] == f"(1 finished in the archive {archive}/ are not listed)"
+    assert len(pending_report(out, ["alpha"]).splitlines()) == len(alpha) + 1  # no archive: all listed
+
+    trained = []
+    def train(spec, out, **kwargs):  # a finished run's files, as run_gridworld leaves them
+        trained.append(spec)
+        (out / spec.run_name / "history.pt").write_bytes(b"x")
+        (out / spec.run_name / "metrics.csv").write_text("epoch\n" + "\n".join(map(str, range(1, spec.epochs + 1))))
+
+    monkeypatch.setattr(gridworld_study, "run_gridworld", train)
+    assert gridworld_study.run_worker(out, only=["alpha"], finished_in=archive) == len(alpha) - 1
+    assert trained == alpha[1:]
+    argv = ["reproduce", "gridworld", "--pending", "--only", "alpha", "--out", str(out)]
+    assert build_parser(argv).parse_args(argv).finished_in == "results/gridworld"  # the repository's archive
 
 
 def test_pending_into_a_closed_pipe_exits_quietly(tmp_path):
