@@ -177,6 +177,8 @@ def run_gridworld(spec: GridRunSpec, out_dir: str | Path, device: str = "cpu", r
                                              "final_policy": policy_grid(agent)})
     save_checkpoint(run_dir / "policy.pt", agent.policy_file(gym_id=spec.env_id, epoch=trainer.epoch,
                                                              run=spec.run_name))
+    # The final critics without the buffer (checkpoint.pt is ~100 MB): `--probe` on an archived run reads these.
+    save_checkpoint(run_dir / "critics.pt", agent.networks_file(epoch=trainer.epoch, run=spec.run_name))
     return run_dir
 
 

@@ -10,7 +10,8 @@ the coherence row |mean_j u_j| of the critics' unit action-gradients u_j = grad_
 policy's action (1: all critics agree which way is up; 0: they cancel, EDAC's diversity floor, where the min
 over critics has no consistent direction of ascent and the actor no direction to move in);
 the per-epoch diagnostics (`agents.gridworld_diagnostics`) measure errors at buffer states only.
-It reads the run's last checkpoint (`checkpoint.pt`, written every 5 epochs).
+It reads the run's last checkpoint (`checkpoint.pt`, written every 5 epochs) or, where there is none (a run
+archived under results/gridworld), the final networks a finished run writes (`critics.pt`).
 """
 
 from __future__ import annotations
@@ -31,6 +32,13 @@ from .sac import SAC, SACConfig, critic_action_gradients
 FRACTIONS = (0.0, 0.25, 0.5, 0.75, 1.0)
 
 
+def _load(path: Path):
+    try:
+        return load_checkpoint(path)
+    except Exception as e:  # torch raises many kinds of errors on a truncated or foreign file
+        raise ValueError(f"cannot read {path} (truncated or not written by eor?): {e}") from e
+
+
 def load_run_agent(run_dir: str | Path) -> tuple[SAC, dict, int]:
     """(agent at the last checkpoint, the run's spec.json, that checkpoint's epoch)."""
     run_dir = Path(run_dir)
@@ -38,10 +46,17 @@ def load_run_agent(run_dir: str | Path) -> tuple[SAC, dict, int]:
     if not spec_path.is_file():
         raise FileNotFoundError(f"{run_dir} is not a grid-world run directory (no spec.json)")
     if not (run_dir / "checkpoint.pt").is_file():
-        raise FileNotFoundError(f"{run_dir} has no checkpoint.pt, which holds the critics --probe reads (an archived "
-                                f"run, e.g. under results/gridworld, keeps only its policy): probe the run's "
+        if (run_dir / "critics.pt").is_file():  # a finished (or archived) run's final networks
+            state = _load(run_dir / "critics.pt")
+            try:
+                agent = SAC.from_networks_file(state)
+            except ValueError as e:
+                raise ValueError(f"{run_dir / 'critics.pt'}: {e}") from None
+            return agent, json.loads(spec_path.read_text()), int(state["meta"]["epoch"])
+        raise FileNotFoundError(f"{run_dir} has no checkpoint.pt or critics.pt, which hold the critics --probe reads "
+                                f"(runs archived before 2026-12-17 keep only their policy): probe the run's "
                                 f"directory under runs/gridworld, or rerun it there")
-    state = load_checkpoint(run_dir / "checkpoint.pt")
+    state = _load(run_dir / "checkpoint.pt")
     if not isinstance(state, dict) or "agent" not in state.get("mbpo", {}):
         raise ValueError(f"{run_dir / 'checkpoint.pt'} is not a grid-world run checkpoint (no mbpo.agent)")
     sac_state = state["mbpo"]["agent"]

@@ -192,7 +192,7 @@ def summarize(root: Path) -> str:
     return "\n".join(f"#### {g}\n\n{results_table(rs)[1]}" for g, rs in sorted(groups.items()))
 
 
-ARCHIVED = ("spec.json", "metrics.csv", "history.pt", "policy.pt")  # ~150 KB a run at width 64
+ARCHIVED = ("spec.json", "metrics.csv", "history.pt", "policy.pt", "critics.pt")  # ~250 KB a run at width 64
 
 
 def archive_runs(src: Path, dst: Path) -> list[str]:

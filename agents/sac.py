@@ -217,6 +217,28 @@ class SAC:
         """The deterministic policy alone as an 'eor-actor-v1' file (`TanhGaussianActor.policy_file`)."""
         return self.actor.policy_file(**meta)
 
+    NETWORKS_KIND = "eor-sac-networks-v1"
+
+    def networks_file(self, **meta) -> dict:
+        """The actor, the critic ensemble and the temperature, without target, optimizers or RNG: what a probe
+        of a finished run reads (`agents.gridworld_probe`), small enough to archive beside the policy file."""
+        return {"kind": self.NETWORKS_KIND, "config": asdict(self.config), "actor": self.actor.state_dict(),
+                "critic": self.critic.state_dict(), "log_alpha": self.log_alpha.detach().clone(), "meta": meta}
+
+    @classmethod
+    def from_networks_file(cls, state: dict, device: str = "cpu") -> SAC:
+        """An agent for inspection (not for training on: its optimizers start fresh) from `networks_file`."""
+        if not isinstance(state, dict) or state.get("kind") != cls.NETWORKS_KIND:
+            kind = state.get("kind") if isinstance(state, dict) else type(state).__name__
+            raise ValueError(f"not an {cls.NETWORKS_KIND!r} file (found {kind!r})")
+        agent = cls(SACConfig(**{**state["config"], "device": device}), seed=0)
+        agent.actor.load_state_dict(state["actor"])
+        agent.critic.load_state_dict(state["critic"])
+        agent.target_critic.load_state_dict(state["critic"])
+        with torch.no_grad():
+            agent.log_alpha.copy_(state["log_alpha"])
+        return agent
+
     def state_dict(self) -> dict:
         return {
             "config": asdict(self.config), "actor": self.actor.state_dict(),

@@ -26,7 +26,8 @@ def test_reproduce_gridworld_tiny_writes_figures_and_table(tmp_path, capsys):
 
 def test_probe_reports_critic_and_true_values_of_a_run(tmp_path, capsys):
     from agents.gridworld import GridRunSpec, run_gridworld
-    from agents.gridworld_probe import load_run_agent, probe
+    from agents.gridworld_probe import load_run_agent, probe, probe_report
+    from agents.reproduce import archive_runs
     from eor_envs.gridworld.core import GridWorldParams
 
     spec = GridRunSpec(epochs=1, num_rollouts=32, updates_per_epoch=2, checkpoint_every=1, diag_every=1)
@@ -43,9 +44,18 @@ def test_probe_reports_critic_and_true_values_of_a_run(tmp_path, capsys):
     assert "toward goal" in capsys.readouterr().out
     with pytest.raises(FileNotFoundError, match="spec.json"):
         load_run_agent(tmp_path)
-    (run / "checkpoint.pt").unlink()  # as an archived run (results/gridworld): policy, no critics
-    with pytest.raises(SystemExit, match="no checkpoint.pt.*archived"):
-        main(["reproduce", "gridworld", "--probe", str(run)])
+    report = probe_report(run)
+    archived = tmp_path / "archive"
+    assert archive_runs(tmp_path, archived) == [run.name]
+    assert not (archived / run.name / "checkpoint.pt").exists()
+    # an archived run's critics.pt (final networks, no buffer) gives the checkpoint's report
+    assert probe_report(archived / run.name) == report
+    (archived / run.name / "critics.pt").write_bytes(b"not a torch file")
+    with pytest.raises(SystemExit, match="critics.pt"):
+        main(["reproduce", "gridworld", "--probe", str(archived / run.name)])
+    (archived / run.name / "critics.pt").unlink()  # as a run archived before critics.pt: policy only
+    with pytest.raises(SystemExit, match="no checkpoint.pt or critics.pt"):
+        main(["reproduce", "gridworld", "--probe", str(archived / run.name)])
 
 
 def test_plot_draws_figures_and_table_for_given_run_directories(tmp_path, capsys):
@@ -99,7 +109,8 @@ def test_archive_keeps_what_summarize_and_evaluate_need_without_the_checkpoint(t
     assert main(["reproduce", "gridworld", "--out", str(runs), "--archive", str(archive)]) == 0
     assert "archived 1 run(s)" in capsys.readouterr().out
     kept = archive / run.name
-    assert sorted(p.name for p in kept.iterdir()) == ["history.pt", "metrics.csv", "policy.pt", "spec.json"]
+    assert sorted(p.name for p in kept.iterdir()) == ["critics.pt", "history.pt", "metrics.csv", "policy.pt",
+                                                      "spec.json"]  # not checkpoint.pt (the buffer)
     assert (kept / "metrics.csv").read_bytes() == (run / "metrics.csv").read_bytes()
     assert summarize(archive) == summarize(runs)
 
