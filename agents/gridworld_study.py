@@ -55,15 +55,13 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
 from __future__ import annotations
 
 import fnmatch
-import json
-import os
-import socket
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
 from .gridworld import GridRunSpec, run_gridworld
 from .reproduce import preset_spec
+from .study_claims import claim_alive, claim_next, epochs_done, is_archived, is_finished, release
 
 _SAC = GridRunSpec(agent="sac", k=5, epochs=40)
 _ORACLE = replace(_SAC, agent="oracle")
@@ -321,7 +319,7 @@ def run_worker(out: str | Path, device: str = "cpu", only: Sequence[str] = (),
     results/gridworld) count as finished: a machine whose runs/ was lost does not train them again."""
     out = Path(out)
     specs = [s for _, s in select(study_specs(), only)  # the seed-0 main-k5 runs are the demo's (`make demo`)
-             if not _archived(finished_in, s)]
+             if not is_archived(finished_in, s)]
     done = 0
     while (spec := claim_next(out, specs)) is not None:
         try:
@@ -330,19 +328,6 @@ def run_worker(out: str | Path, device: str = "cpu", only: Sequence[str] = (),
         finally:
             release(out, spec)
     return done
-
-
-def _epochs_done(run_dir: Path) -> int:
-    metrics = run_dir / "metrics.csv"
-    return len(metrics.read_text().strip().splitlines()) - 1 if metrics.is_file() else 0
-
-
-def _finished(run_dir: Path, spec: GridRunSpec) -> bool:
-    return (run_dir / "history.pt").is_file() and _epochs_done(run_dir) >= spec.epochs
-
-
-def _archived(finished_in: str | Path | None, spec: GridRunSpec) -> bool:
-    return finished_in is not None and _finished(Path(finished_in) / spec.run_name, spec)
 
 
 def pending_report(out: str | Path, only: Sequence[str] = (), finished_in: str | Path | None = None) -> str:
@@ -354,61 +339,19 @@ def pending_report(out: str | Path, only: Sequence[str] = (), finished_in: str |
     rows, archived = [], 0
     for group, spec in specs:
         run_dir = out / spec.run_name
-        if _finished(run_dir, spec):
+        if is_finished(run_dir, spec):
             continue
-        if _archived(finished_in, spec):
+        if is_archived(finished_in, spec):
             archived += 1
             continue
         claim = run_dir / "claim"
-        state = "running" if claim.exists() and _alive(claim) else "waiting"
-        part = _epochs_done(Path(finished_in) / spec.run_name) if finished_in is not None else 0
-        note = f"  (archived: {part} epochs, no checkpoint)" if part > _epochs_done(run_dir) else ""
-        rows.append(f"{len(rows) + 1:>3}  {group:<11} {_epochs_done(run_dir):>3}/{spec.epochs:<3} {state:<8} "
+        state = "running" if claim.exists() and claim_alive(claim) else "waiting"
+        part = epochs_done(Path(finished_in) / spec.run_name) if finished_in is not None else 0
+        note = f"  (archived: {part} epochs, no checkpoint)" if part > epochs_done(run_dir) else ""
+        rows.append(f"{len(rows) + 1:>3}  {group:<11} {epochs_done(run_dir):>3}/{spec.epochs:<3} {state:<8} "
                     f"{spec.run_name}{note}")
     total = len(specs)
     where = f"{out}/" + (f" or archived in {finished_in}/" if finished_in is not None else "")
     head = f"{len(rows)} of {total} study runs not finished under {where} (claim order; epochs done/total):"
     tail = [f"({archived} finished in the archive {finished_in}/ are not listed)"] if archived else []
     return "\n".join([head, *rows, *tail]) if rows else f"all {total} study runs under {where} are finished"
-
-
-def _alive(claim: Path) -> bool:
-    try:
-        owner = json.loads(claim.read_text())
-    except (OSError, ValueError):
-        return False
-    if owner.get("host") != socket.gethostname():
-        return True  # another machine's claim: respect it
-    try:
-        os.kill(int(owner["pid"]), 0)
-    except (ProcessLookupError, ValueError, KeyError):
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
-def claim_next(out: Path, specs: list[GridRunSpec]) -> GridRunSpec | None:
-    """Claim the first spec that is neither finished nor claimed by a live process."""
-    for spec in specs:
-        run_dir = out / spec.run_name
-        if _finished(run_dir, spec):
-            continue
-        run_dir.mkdir(parents=True, exist_ok=True)
-        claim = run_dir / "claim"
-        if claim.exists():
-            if _alive(claim):
-                continue
-            claim.unlink(missing_ok=True)  # stale: its process is gone
-        try:
-            fd = os.open(claim, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-        except FileExistsError:
-            continue  # another worker won the race
-        with os.fdopen(fd, "w") as f:
-            json.dump({"pid": os.getpid(), "host": socket.gethostname()}, f)
-        return spec
-    return None
-
-
-def release(out: Path, spec: GridRunSpec) -> None:
-    (out / spec.run_name / "claim").unlink(missing_ok=True)
