@@ -45,14 +45,14 @@ def load_run_agent(run_dir: str | Path) -> tuple[SAC, dict, int]:
     spec_path = run_dir / "spec.json"
     if not spec_path.is_file():
         raise FileNotFoundError(f"{run_dir} is not a grid-world run directory (no spec.json)")
+    if not (run_dir / "checkpoint.pt").is_file() and (run_dir / "critics.pt").is_file():
+        state = _load(run_dir / "critics.pt")  # a finished (or archived) run's final networks
+        try:
+            agent = SAC.from_networks_file(state)
+        except ValueError as e:
+            raise ValueError(f"{run_dir / 'critics.pt'}: {e}") from None
+        return agent, json.loads(spec_path.read_text()), int(state["meta"]["epoch"])
     if not (run_dir / "checkpoint.pt").is_file():
-        if (run_dir / "critics.pt").is_file():  # a finished (or archived) run's final networks
-            state = _load(run_dir / "critics.pt")
-            try:
-                agent = SAC.from_networks_file(state)
-            except ValueError as e:
-                raise ValueError(f"{run_dir / 'critics.pt'}: {e}") from None
-            return agent, json.loads(spec_path.read_text()), int(state["meta"]["epoch"])
         raise FileNotFoundError(f"{run_dir} has no checkpoint.pt or critics.pt, which hold the critics --probe reads "
                                 f"(runs archived before 2026-12-17 keep only their policy): probe the run's "
                                 f"directory under runs/gridworld, or rerun it there")

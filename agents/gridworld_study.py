@@ -346,9 +346,10 @@ def pending_report(out: str | Path, only: Sequence[str] = (), finished_in: str |
             continue
         claim = run_dir / "claim"
         state = "running" if claim.exists() and claim_alive(claim) else "waiting"
+        done = epochs_done(run_dir)
         part = epochs_done(Path(finished_in) / spec.run_name) if finished_in is not None else 0
-        note = f"  (archived: {part} epochs, no checkpoint)" if part > epochs_done(run_dir) else ""
-        rows.append(f"{len(rows) + 1:>3}  {group:<11} {epochs_done(run_dir):>3}/{spec.epochs:<3} {state:<8} "
+        note = f"  (archived: {part} epochs, no checkpoint)" if part > done else ""
+        rows.append(f"{len(rows) + 1:>3}  {group:<11} {done:>3}/{spec.epochs:<3} {state:<8} "
                     f"{spec.run_name}{note}")
     total = len(specs)
     where = f"{out}/" + (f" or archived in {finished_in}/" if finished_in is not None else "")

@@ -375,7 +375,7 @@ def add_parser(subparsers, command: str) -> None:
                    help="only list the --preset study runs not yet finished under --out, in the order workers "
                         "take them")
     p.add_argument("--archive", metavar="DIR", default=None,
-                   help="only copy every run's spec, metrics, history and final policy (not its checkpoint) "
+                   help="only copy every run's spec, metrics, history, final policy and critics (not its checkpoint) "
                         "from --out into DIR, e.g. results/gridworld (then --summarize --out DIR works there)")
     p.add_argument("--finished-in", metavar="DIR", default="results/gridworld",
                    help="with --preset study or --pending: runs finished in this archive (an --archive copy) "
