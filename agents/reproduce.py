@@ -256,11 +256,13 @@ def reproduce_gridworld(args) -> int:
     if args.summarize:
         print(summarize(out))
         return 0
+    if args.compare and not args.verdicts:
+        raise SystemExit("--compare goes with --verdicts (it compares two settings' verdict counts)")
     if args.verdicts:
-        from .study_verdicts import verdict_table
+        from .study_verdicts import compare_table, verdict_table
 
         try:
-            print(verdict_table(out))
+            print(compare_table(out, *args.compare) if args.compare else verdict_table(out))
         except (FileNotFoundError, ValueError) as e:
             raise SystemExit(f"error: {e}") from None
         return 0
@@ -371,6 +373,9 @@ def add_parser(subparsers, command: str) -> None:
     p.add_argument("--verdicts", action="store_true",
                    help="only print, per setting of every run under --out, in how many seeds it learned, stayed "
                         "bounded, overestimated, and did both (agents.study_verdicts)")
+    p.add_argument("--compare", nargs=2, metavar=("A", "B"), default=None,
+                   help="with --verdicts: only set two settings' counts side by side with Fisher's exact test; "
+                        "each a setting's label or a run-name pattern, e.g. 'ravl_k10_N3_eta0.01_w64_*'")
     p.add_argument("--pending", action="store_true",
                    help="only list the --preset study runs not yet finished under --out, in the order workers "
                         "take them")

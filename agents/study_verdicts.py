@@ -14,10 +14,16 @@ its epochs column says so):
   bonus (`agents.reproduce.overestimates`): that allowance, from the last epoch's alpha and policy entropy,
   is added to the margin, so a fixed-alpha run is not called overestimating for its entropy plateau;
 - both: learned, bounded and not overestimating.
+
+`--verdicts --compare A B` sets two settings' counts side by side with Fisher's exact test per verdict (the
+seeds of a setting as independent trials): whether a difference in, say, 3 of 6 against 2 of 6 is more than
+chance.
 """
 
 from __future__ import annotations
 
+from fnmatch import fnmatchcase
+from math import comb
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +35,7 @@ from .reproduce import LEARNED_SCORE, OVERESTIMATE_BY, overestimates, run_label
 GAMMA = GridWorldParams().gamma
 BOUND = 1.0 / (1.0 - GAMMA)  # 100: rewards lie in (0, 1]
 _AGENT_ORDER = {"sac": 0, "oracle": 1, "ravl": 2}
+VERDICTS = ("learned", "bounded", "overestimating", "both")
 
 
 def _last(metrics: dict[str, np.ndarray], key: str) -> float:
@@ -68,6 +75,8 @@ def verdict_rows(runs: list[dict]) -> list[dict]:
         def count(key, vs=vs):
             return f"{sum(v[key] for v in vs)}/{len(vs)}"
         rows.append({
+            "n": len(vs), **{f"_{key}": sum(v[key] for v in vs) for key in VERDICTS},
+            "_runs": [r["dir"].name for r in rs],
             "setting": label, "k": spec["k"], "seeds": ",".join(str(r["spec"]["seed"]) for r in rs),
             "epochs": "/".join(str(v["epoch"]) for v in vs), "learned": count("learned"),
             "bounded": count("bounded"), "overestimating": count("overestimating"), "both": count("both"),
@@ -77,8 +86,7 @@ def verdict_rows(runs: list[dict]) -> list[dict]:
     return sorted(rows, key=lambda r: r["_key"])
 
 
-def verdict_table(root: Path) -> str:
-    """The markdown verdict table of every run under `root` (finished or not)."""
+def _rows_under(root: Path) -> list[dict]:
     from .gridworld_plots import load_runs
 
     root = Path(root)
@@ -87,7 +95,12 @@ def verdict_table(root: Path) -> str:
     dirs = sorted(d for d in root.iterdir() if (d / "metrics.csv").is_file() and (d / "spec.json").is_file())
     if not dirs:
         raise FileNotFoundError(f"no runs (spec.json + metrics.csv) under {root}")
-    rows = verdict_rows(load_runs(dirs))
+    return verdict_rows(load_runs(dirs))
+
+
+def verdict_table(root: Path) -> str:
+    """The markdown verdict table of every run under `root` (finished or not)."""
+    rows = _rows_under(root)
     head = ["setting", "seeds", "epochs", "learned", "bounded", "overestimating", "both", "per_seed"]
     names = {"per_seed": "per seed: score, mean Q min..max", "both": "learned, bounded, not overestimating"}
     md = (f"Counts are seeds. learned: score >= {LEARNED_SCORE:.0f}; bounded: mean Q within "
@@ -97,3 +110,39 @@ def verdict_table(root: Path) -> str:
     md += "| " + " | ".join(names.get(h, h) for h in head) + " |\n|" + "---|" * len(head) + "\n"
     md += "".join("| " + " | ".join(str(r[h]) for h in head) + " |\n" for r in rows)
     return md
+
+
+def fisher_greater(a: int, n_a: int, b: int, n_b: int) -> float:
+    """One-sided Fisher exact p-value that A's rate (a of n_a) exceeds B's (b of n_b): with the a + b
+    successes fixed, the chance that A's n_a trials hold a or more of them (hypergeometric upper tail)."""
+    if not (0 <= a <= n_a and 0 <= b <= n_b and n_a > 0 and n_b > 0):
+        raise ValueError(f"counts must satisfy 0 <= a <= n_a, 0 <= b <= n_b, n > 0: got {a}/{n_a}, {b}/{n_b}")
+    k, n = a + b, n_a + n_b
+    return sum(comb(k, x) * comb(n - k, n_a - x) for x in range(a, min(k, n_a) + 1)) / comb(n, n_a)
+
+
+def _one_setting(rows: list[dict], pattern: str) -> dict:
+    """The setting whose label is `pattern`, or whose label or run directory names match it (shell pattern)."""
+    exact = [r for r in rows if r["setting"] == pattern]
+    hits = exact or [r for r in rows if fnmatchcase(r["setting"], pattern)
+                     or any(fnmatchcase(name, pattern) for name in r["_runs"])]
+    if len(hits) != 1:
+        found = "; ".join(r["setting"] for r in hits[:8]) if hits else "none"
+        raise ValueError(f"--compare {pattern!r} must match exactly one setting (a label of --verdicts or a "
+                         f"run directory pattern such as 'ravl_k10_N3_eta0.01_*'); it matches {len(hits)}: {found}")
+    return hits[0]
+
+
+def compare_table(root: Path, pattern_a: str, pattern_b: str) -> str:
+    """Two settings' verdict counts side by side with one-sided Fisher exact p-values per verdict."""
+    rows = _rows_under(root)
+    a, b = _one_setting(rows, pattern_a), _one_setting(rows, pattern_b)
+    md = (f"A: {a['setting']} (seeds {a['seeds']})\nB: {b['setting']} (seeds {b['seeds']})\n\n"
+          "| verdict | A | B | p (A more often) | p (A less often) |\n|---|---|---|---|---|\n")
+    for key in VERDICTS:
+        ka, kb = a[f"_{key}"], b[f"_{key}"]
+        more = fisher_greater(ka, a["n"], kb, b["n"])
+        less = fisher_greater(kb, b["n"], ka, a["n"])
+        md += f"| {key} | {ka}/{a['n']} | {kb}/{b['n']} | {more:.3f} | {less:.3f} |\n"
+    return md + ("\nFisher's exact test, one-sided, seeds as independent trials; the verdicts are those of "
+                 "--verdicts (agents/study_verdicts.py).\n")

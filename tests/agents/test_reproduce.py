@@ -148,7 +148,8 @@ def _write_run(root, name: str, seed: int, scores, q_means, errs, alpha: float =
 
     from agents.gridworld import GridRunSpec
 
-    spec = GridRunSpec(agent="ravl", k=10, epochs=len(scores), num_critics=4, eta=1.0, seed=seed, **spec_fields)
+    fields = {"num_critics": 4, "eta": 1.0, **spec_fields}
+    spec = GridRunSpec(agent="ravl", k=10, epochs=len(scores), seed=seed, **fields)
     d = root / name
     d.mkdir(parents=True)
     (d / "spec.json").write_text(json.dumps({**asdict(spec), "label": spec.label}))
@@ -184,3 +185,32 @@ def test_verdicts_name_a_directory_without_runs(tmp_path):
         verdict_table(tmp_path)
     with pytest.raises(SystemExit, match="no run directory"):
         main(["reproduce", "gridworld", "--verdicts", "--out", str(tmp_path / "missing")])
+
+
+def test_fisher_greater_is_the_hypergeometric_tail():
+    from agents.study_verdicts import fisher_greater
+
+    stats = pytest.importorskip("scipy.stats")
+    for a, n_a, b, n_b in [(3, 6, 2, 6), (0, 6, 2, 6), (6, 6, 0, 6), (5, 16, 9, 16), (2, 3, 0, 4)]:
+        want = stats.fisher_exact([[a, n_a - a], [b, n_b - b]], alternative="greater").pvalue
+        assert fisher_greater(a, n_a, b, n_b) == pytest.approx(want, rel=1e-12)
+    with pytest.raises(ValueError, match="counts must satisfy"):
+        fisher_greater(4, 3, 0, 3)
+
+
+def test_compare_sets_two_settings_side_by_side(tmp_path):
+    from agents.study_verdicts import compare_table
+
+    for seed in range(4):  # eta = 1: every seed learns within the bound; eta = 0: every seed collapses
+        _write_run(tmp_path, f"ravl_eta1_s{seed}", seed, [10, 99], [50, 90], [-20, -5])
+        _write_run(tmp_path, f"ravl_eta0_s{seed}", seed, [0, 0], [50, 500], [40, 400], eta=0.0)
+    table = compare_table(tmp_path, "ravl_eta1_*", "ravl_eta0_*")
+    learned = next(line for line in table.splitlines() if line.startswith("| learned"))
+    assert [c.strip() for c in learned.strip("|").split("|")] == ["learned", "4/4", "0/4", "0.014", "1.000"]
+    assert "| overestimating | 0/4 | 4/4 | 1.000 | 0.014 |" in table
+    with pytest.raises(ValueError, match="must match exactly one setting.*matches 2"):
+        compare_table(tmp_path, "ravl_*", "ravl_eta0_*")
+    with pytest.raises(SystemExit, match="--compare goes with --verdicts"):
+        main(["reproduce", "gridworld", "--compare", "a", "b", "--out", str(tmp_path)])
+    with pytest.raises(SystemExit, match="matches 0: none"):
+        main(["reproduce", "gridworld", "--verdicts", "--compare", "x*", "ravl_eta0_*", "--out", str(tmp_path)])
