@@ -29,9 +29,11 @@ from .sac import SAC, SACConfig
 
 
 def make_agent_and_batch(num_critics: int, eta: float, obs_dim: int = 17, act_dim: int = 6, hidden: int = 256,
-                         layers: int = 3, batch_size: int = 256, device: str = "cpu", bf16: bool = False):
+                         layers: int = 3, batch_size: int = 256, device: str = "cpu", bf16: bool = False,
+                         manual_grad: bool = False):
     cfg = SACConfig(obs_dim=obs_dim, act_dim=act_dim, num_critics=num_critics, eta=eta, hidden=hidden,
-                    layers=layers, batch_size=batch_size, device=device, autocast_bf16=bf16)
+                    layers=layers, batch_size=batch_size, device=device, autocast_bf16=bf16,
+                    manual_critic_grad=manual_grad)
     return SAC(cfg, seed=0), make_batch(obs_dim, act_dim, batch_size, device)
 
 
@@ -150,11 +152,13 @@ def main(argv=None) -> int:
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--device", default="cpu")
     p.add_argument("--bf16", action="store_true")
+    p.add_argument("--manual-grad", action="store_true",
+                   help="SACConfig(manual_critic_grad=True): hand-derived gradients (agents/common/critic_grads.py)")
     p.add_argument("--corl", metavar="EDAC_PY", help="CORL's algorithms/offline/edac.py: time its EDAC.update "
                    "(eta = 1) beside ours in alternating rounds and print the ratio")
     args = p.parse_args(argv)
     if args.corl:
-        return compare_with_corl(args.corl, args.critics, args.threads)
+        return compare_with_corl(args.corl, args.critics, args.threads, args.manual_grad)
     torch.set_num_threads(args.threads)
     peak = matmul_peak_gflops(device=args.device)
     sustained = matmul_sustained_gflops(seconds=args.seconds, device=args.device)
@@ -163,7 +167,8 @@ def main(argv=None) -> int:
     print("| N | eta | updates/s | GFLOP/update | GFLOP/s | % of peak | % of sustained |\n" + "|---" * 7 + "|")
     for n in args.critics:
         for eta in (0.0, 1.0):
-            agent, batch = make_agent_and_batch(n, eta, device=args.device, bf16=args.bf16)
+            agent, batch = make_agent_and_batch(n, eta, device=args.device, bf16=args.bf16,
+                                                manual_grad=args.manual_grad)
             flops = update_flops(agent, batch)
             ups = updates_per_second(agent, batch, args.seconds)
             print(f"| {n} | {eta:g} | {ups:.1f} | {flops / 1e9:.3f} | {ups * flops / 1e9:.1f} | "
@@ -171,17 +176,25 @@ def main(argv=None) -> int:
     return 0
 
 
-def compare_with_corl(path: str, critics, threads: int = 1) -> int:
+def compare_with_corl(path: str, critics, threads: int = 1, manual_grad: bool = False) -> int:
+    """CORL's EDAC update against ours (autograd) and, with `manual_grad`, ours with the hand-derived gradients
+    too, all in the same alternating rounds."""
     torch.set_num_threads(threads)
     corl = load_corl_edac(path)
+    names = ["ours"] + (["ours, manual grad"] if manual_grad else [])
     print(f"EDAC update (eta = 1, 3 x 256, batch 256, obs 17, act 6), {threads} thread(s), fp32, median of 5 "
-          "alternating rounds of 3 updates\n| N | ours: updates/s | CORL edac.py: updates/s | ours / CORL |\n"
-          + "|---" * 4 + "|")
+          "alternating rounds of 3 updates\n| N | " + " | ".join(f"{x}: updates/s" for x in names)
+          + " | CORL edac.py: updates/s | " + " | ".join(f"{x} / CORL" for x in names) + " |\n"
+          + "|---" * (2 + 2 * len(names)) + "|")
     for n in critics:
-        agent, batch = make_agent_and_batch(n, 1.0)
+        contenders = {}
+        for name in names:
+            agent, batch = make_agent_and_batch(n, 1.0, manual_grad=name != "ours")
+            contenders[name] = (agent.update, batch)
         trainer, corl_batch = make_corl_agent_and_batch(corl, n, 1.0)
-        med = interleaved_medians({"ours": (agent.update, batch), "corl": (trainer.update, corl_batch)})
-        print(f"| {n} | {1 / med['ours']:.2f} | {1 / med['corl']:.2f} | {med['corl'] / med['ours']:.2f} |", flush=True)
+        med = interleaved_medians({**contenders, "corl": (trainer.update, corl_batch)})
+        print(f"| {n} | " + " | ".join(f"{1 / med[x]:.2f}" for x in names) + f" | {1 / med['corl']:.2f} | "
+              + " | ".join(f"{med['corl'] / med[x]:.2f}" for x in names) + " |", flush=True)
     return 0
 
 

@@ -71,6 +71,9 @@ class OfflineSpec:
     # states (`agents.offline_probe`; 0: off). A diagnostic: it changes nothing in training.
     probe_starts: int = 200
     probe_horizon: int = 500
+    # SACConfig(manual_critic_grad=True): the same losses with hand-derived gradients (~1.5x faster updates at
+    # N = 10, width 256; agents/common/critic_grads.py). Off by default: the runs in docs/ used autograd.
+    manual_grad: bool = False
 
     def __post_init__(self):
         from eor_envs.data.ids import parse_dataset_id
@@ -89,8 +92,8 @@ class OfflineSpec:
             raise ValueError(f"penalty_coef (MOPO's lambda) applies to mopo only, not {self.algo}")
         if self.model_path is not None and self.algo not in ("ravl", "mopo", "mbpo"):
             raise ValueError(f"model_path applies to the learned-model algorithms, not {self.algo}")
-        if (self.num_critics is not None or self.eta is not None) and self.algo == "bc":
-            raise ValueError("bc has no critics: num_critics and eta do not apply")
+        if (self.num_critics is not None or self.eta is not None or self.manual_grad) and self.algo == "bc":
+            raise ValueError("bc has no critics: num_critics, eta and manual_grad do not apply")
         ints = ("epochs", "updates_per_epoch", "num_rollouts", "hidden", "buffer_retain_epochs", "eval_every",
                 "eval_episodes", "checkpoint_every", "probe_horizon")
         bad = [f for f in ints if getattr(self, f) < 1] + (["probe_starts"] if self.probe_starts < 0 else [])
@@ -133,7 +136,7 @@ class OfflineSpec:
             v = getattr(self, f.name)
             if f.name in _RUN_TAGS and v != getattr(default, f.name):
                 name += f"_{_RUN_TAGS[f.name]}{Path(v).stem if f.name == 'model_path' else v}"
-        return name
+        return name + ("_mg" if self.manual_grad else "")
 
 
 # Settings that name a run (what differs from the defaults), with their tags.
@@ -164,7 +167,7 @@ def _agent(spec: OfflineSpec, hp: dict, obs_dim: int, act_dim: int, device: str)
         return BC(BCConfig(obs_dim=obs_dim, act_dim=act_dim, hidden=spec.hidden, device=device), seed=spec.seed)
     from .sac import SAC, SACConfig
     return SAC(SACConfig(obs_dim=obs_dim, act_dim=act_dim, num_critics=hp["num_critics"], eta=hp["eta"],
-                         hidden=spec.hidden, device=device), seed=spec.seed)
+                         hidden=spec.hidden, device=device, manual_critic_grad=spec.manual_grad), seed=spec.seed)
 
 
 def _check_resumable(run_dir: Path, spec: OfflineSpec) -> None:
@@ -174,7 +177,8 @@ def _check_resumable(run_dir: Path, spec: OfflineSpec) -> None:
         return
     old = json.loads(path.read_text())
     same = ("epochs", "eval_every", "eval_episodes", "checkpoint_every", "probe_starts", "probe_horizon")
-    diff = [k for k, v in asdict(spec).items() if k not in same and old.get(k) != v]
+    defaults = {f.name: f.default for f in fields(OfflineSpec)}  # a field added since the run was made
+    diff = [k for k, v in asdict(spec).items() if k not in same and old.get(k, defaults.get(k)) != v]
     if diff:
         raise ValueError(f"{run_dir} holds a run with other settings ({', '.join(diff)}); "
                          "use another --out or --no-resume")

@@ -31,6 +31,7 @@ from torch import nn
 
 from eor_envs.hardware import warn_if_bf16_emulated
 
+from .common.critic_grads import critic_loss_backward, min_critic_action_grad
 from .common.networks import CriticEnsemble, TanhGaussianActor
 
 
@@ -52,6 +53,10 @@ class SACConfig:
     auto_alpha: bool = True  # False: alpha stays at init_alpha (a fixed temperature, as in the first SAC)
     max_action: float = 1.0
     autocast_bf16: bool = False  # bf16 autocast of the forward passes (CPU or CUDA)
+    # Gradients by hand (agents/common/critic_grads.py): with eta > 0 the critic loss's (8 instead of 12 width x
+    # width matmuls), and the actor's through the min critic alone (1 member's backward instead of N). Equal to
+    # autograd's to rounding, not bit for bit, so opt-in: the archived runs used autograd.
+    manual_critic_grad: bool = False
 
     def __post_init__(self):
         if self.obs_dim < 1 or self.act_dim < 1:
@@ -62,6 +67,8 @@ class SACConfig:
             raise ValueError(f"eta must be >= 0, got {self.eta}")
         if self.eta > 0 and self.num_critics < 2:
             raise ValueError("the diversity term (eta > 0) needs num_critics >= 2")
+        if self.manual_critic_grad and self.autocast_bf16:
+            raise ValueError("manual_critic_grad computes in fp32: it cannot be combined with autocast_bf16")
         if not self.init_alpha > 0:
             raise ValueError(f"init_alpha must be > 0, got {self.init_alpha}")
         if not 0 <= self.gamma < 1 or not 0 < self.tau <= 1 or self.lr <= 0 or self.batch_size < 1:
@@ -136,12 +143,9 @@ class SAC:
                 v_next = torch.where(batch["patch_mask"].bool(), batch["patch_value"].float(), v_next)
             return batch["rew"] + c.gamma * (1.0 - batch["done"]) * v_next
 
-    def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
+    def _critic_loss_autograd(self, batch, target) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Sets the critic's gradients by autograd; (td, div, q [N, B])."""
         c = self.config
-        batch = {k: v.to(self.device) for k, v in batch.items()}
-        target = self.critic_target(batch)
-
-        # Critic: sum over members of the mean squared TD error, plus eta * diversity.
         with self._autocast():
             if c.eta > 0:
                 q, grads = critic_action_gradients(self.critic, batch["obs"], batch["act"], create_graph=True)
@@ -153,17 +157,37 @@ class SAC:
             critic_loss = td + c.eta * div
         self.critic_opt.zero_grad(set_to_none=True)
         critic_loss.backward()
+        return td, div, q
+
+    def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
+        c = self.config
+        batch = {k: v.to(self.device) for k, v in batch.items()}
+        target = self.critic_target(batch)
+
+        # Critic: sum over members of the mean squared TD error, plus eta * diversity.
+        if c.manual_critic_grad and c.eta > 0:
+            self.critic_opt.zero_grad(set_to_none=True)
+            q, td, div = critic_loss_backward(self.critic, batch["obs"], batch["act"], target, c.eta,
+                                              diversity_term)
+        else:
+            td, div, q = self._critic_loss_autograd(batch, target)
         self.critic_opt.step()
+
 
         # Actor: maximise min_j Q_j(s, a) - alpha log pi(a|s), a ~ pi(.|s). The critic is frozen for this
         # pass, so the backward computes no critic weight gradients (they would be thrown away).
         self.critic.requires_grad_(False)
         with self._autocast():
             act_pi, logp = self.actor(batch["obs"], generator=self.generator)
-            q_pi = self.critic(batch["obs"], act_pi).float()
-            actor_loss = (self.alpha.detach() * logp.float() - q_pi.min(dim=0).values).mean()
+            if c.manual_critic_grad:  # the gradient through the min critic alone; same loss and gradient
+                q_min, grad_a = min_critic_action_grad(self.critic, batch["obs"], act_pi.detach())
+                actor_loss = (self.alpha.detach() * logp - q_min).mean()
+                surrogate = (self.alpha.detach() * logp - (grad_a * act_pi).sum(-1)).mean()
+            else:
+                q_pi = self.critic(batch["obs"], act_pi).float()
+                actor_loss = surrogate = (self.alpha.detach() * logp.float() - q_pi.min(dim=0).values).mean()
         self.actor_opt.zero_grad(set_to_none=True)
-        actor_loss.backward()
+        surrogate.backward()
         self.actor_opt.step()
         self.critic.requires_grad_(True)
 

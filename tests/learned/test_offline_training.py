@@ -82,6 +82,7 @@ def test_defaults_follow_the_papers_tables():
     ({"algo": "ravl", "penalty_coef": 1.0}, "mopo only"),
     ({"algo": "oracle", "model_path": "m.pt"}, "learned-model"),
     ({"algo": "bc", "num_critics": 3}, "no critics"),
+    ({"algo": "bc", "manual_grad": True}, "no critics.*manual_grad"),
     ({"epochs": 0}, "epochs"),
     ({"probe_starts": -1}, "probe_starts"),
     ({"probe_horizon": 0}, "probe_horizon"),
@@ -102,6 +103,16 @@ def test_run_names_tag_what_differs_from_the_defaults():
     assert OfflineSpec("bc", "eor/hopper/medium-v0", seed=2).run_name == "bc_hopper-medium-v0_s2"
     name = OfflineSpec("mopo", "eor/hopper/medium-v0", penalty_coef=5.0, rollout_length=1, epochs=9).run_name
     assert name == "mopo_hopper-medium-v0_s0_k1_lam5.0"
+    assert OfflineSpec("edac", "eor/hopper/medium-v0", manual_grad=True).run_name == "edac_hopper-medium-v0_s0_mg"
+
+
+def test_a_run_made_before_a_setting_existed_still_resumes(dataset, tiny_model, tmp_path):
+    run = train_offline(_spec("mbpo", tiny_model, epochs=1), tmp_path)
+    old = json.loads((run / "spec.json").read_text())
+    del old["manual_grad"]  # a spec.json written before the field was added
+    (run / "spec.json").write_text(json.dumps(old))
+    assert train_offline(_spec("mbpo", tiny_model, epochs=2), tmp_path) == run
+    assert len(final_scores(run)) == 2
 
 
 def test_cli_trains_and_reports_or_names_the_problem(dataset, tmp_path, capsys):
@@ -115,6 +126,8 @@ def test_cli_trains_and_reports_or_names_the_problem(dataset, tmp_path, capsys):
     assert " ".join(runs) in out
     assert main(["train", "bc", "--dataset", DATASET_ID, "--k", "2", "--out", str(tmp_path)]) == 2
     assert "model-free" in capsys.readouterr().err
+    assert main(["train", "bc", "--dataset", DATASET_ID, "--manual-grad", "--out", str(tmp_path)]) == 2
+    assert "manual_grad do not apply" in capsys.readouterr().err
 
 
 def test_true_values_discount_exactly():
