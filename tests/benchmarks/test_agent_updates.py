@@ -1,7 +1,8 @@
 """pytest-benchmark: one full SAC/EDAC update (critic + actor + alpha), N = 2, 10, 50 critics of
-3 x 256, batch 256, with and without the diversity term. The achieved GFLOP/s (matmul FLOPs counted
-by torch's profiler), the fp32 matmul peak (burst) and the sustained matmul rate measured right after
-the case, in the same process, are stored in extra_info.
+3 x 256, batch 256, with and without the diversity term, by autograd and with the hand-derived
+gradients (`manual-grad`). The achieved GFLOP/s (matmul FLOPs counted by torch's profiler), the fp32
+matmul peak (burst) and the sustained matmul rate measured right after the case, in the same process,
+are stored in extra_info.
 Under `--benchmark-disable` each case runs one update, so `make test` stays cheap."""
 
 from __future__ import annotations
@@ -35,11 +36,13 @@ def peak():
         torch.set_num_threads(before)
 
 
+@pytest.mark.parametrize("manual", [False, True], ids=["autograd", "manual-grad"])
 @pytest.mark.parametrize("eta", [0.0, 1.0], ids=["no-div", "div"])
 @pytest.mark.parametrize("num_critics", [2, 10, 50])
-def test_full_update_speed(benchmark, num_critics, eta, peak):
+def test_full_update_speed(benchmark, num_critics, eta, manual, peak):
+    """manual-grad: SACConfig(manual_critic_grad=True), the same losses with hand-derived gradients."""
     torch.set_num_threads(1)
-    agent, batch = make_agent_and_batch(num_critics, eta)
+    agent, batch = make_agent_and_batch(num_critics, eta, manual_grad=manual)
     metrics = benchmark.pedantic(agent.update, args=(batch,), rounds=3, iterations=1, warmup_rounds=1)
     assert all(math.isfinite(v) for v in metrics.values())
     stats = getattr(benchmark, "stats", None)
@@ -65,10 +68,14 @@ def test_edac_update_speed_vs_corl(benchmark, num_critics):
     torch.set_num_threads(1)
     trainer, corl_batch = make_corl_agent_and_batch(load_corl_edac(CORL_EDAC), num_critics, eta=1.0)
     agent, batch = make_agent_and_batch(num_critics, 1.0)
+    manual, _ = make_agent_and_batch(num_critics, 1.0, manual_grad=True)
     metrics = benchmark.pedantic(trainer.update, args=(corl_batch,), rounds=3, iterations=1, warmup_rounds=1)
     assert all(math.isfinite(v) for v in metrics.values())
     stats = getattr(benchmark, "stats", None)
     if stats is not None and getattr(stats, "stats", None) is not None:
-        med = interleaved_medians({"ours": (agent.update, batch), "corl": (trainer.update, corl_batch)})
+        med = interleaved_medians({"ours": (agent.update, batch), "manual": (manual.update, batch),
+                                   "corl": (trainer.update, corl_batch)})
         benchmark.extra_info.update({"ours_updates_per_s": 1 / med["ours"], "corl_updates_per_s": 1 / med["corl"],
-                                     "ours_over_corl": med["corl"] / med["ours"]})
+                                     "ours_over_corl": med["corl"] / med["ours"],
+                                     "manual_grad_updates_per_s": 1 / med["manual"],
+                                     "manual_grad_over_corl": med["corl"] / med["manual"]})
