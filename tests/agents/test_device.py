@@ -29,8 +29,8 @@ def _batch(seed=0):
     return batch(n=256, seed=seed, obs_dim=17, act_dim=6)
 
 
-def _cfg(device, n=10, eta=1.0):
-    return SACConfig(obs_dim=17, act_dim=6, num_critics=n, eta=eta, device=device)
+def _cfg(device, n=10, eta=1.0, manual=False):
+    return SACConfig(obs_dim=17, act_dim=6, num_critics=n, eta=eta, device=device, manual_critic_grad=manual)
 
 
 @pytest.mark.parametrize("n, eta", [(2, 0.0), (10, 1.0)])
@@ -43,10 +43,10 @@ def test_same_weights_same_values_as_on_the_cpu(n, eta):
     np.testing.assert_allclose(gpu.act(obs), cpu.act(obs), rtol=1e-3, atol=1e-5)
 
 
-@pytest.mark.parametrize("n, eta", [(2, 0.0), (10, 1.0)])
-def test_updates_are_finite_and_same_seed_reproducible(n, eta):
+@pytest.mark.parametrize("n, eta, manual", [(2, 0.0, False), (10, 1.0, False), (10, 1.0, True)])
+def test_updates_are_finite_and_same_seed_reproducible(n, eta, manual):
     def run():
-        agent = SAC(_cfg("cuda", n, eta), seed=3)
+        agent = SAC(_cfg("cuda", n, eta, manual), seed=3)
         return [agent.update(_batch(seed=i)) for i in range(10)]
     first = run()
     assert all(np.isfinite(v) for m in first for v in m.values())
@@ -67,3 +67,11 @@ def test_a_gpu_run_resumes_exactly_and_its_files_load_on_the_cpu(tmp_path):
     gpu = SAC(SACConfig(**state["config"]), seed=0)
     gpu.load_state_dict(state)
     np.testing.assert_allclose(cpu.act(obs), gpu.act(obs), rtol=1e-3, atol=1e-5)
+
+
+def test_the_manual_gradients_follow_autograd_on_the_gpu():
+    plain, manual = SAC(_cfg("cuda"), seed=0), SAC(_cfg("cuda", manual=True), seed=0)
+    for i in range(3):
+        mp, mm = plain.update(_batch(seed=i)), manual.update(_batch(seed=i))
+        for key in mp:
+            assert mm[key] == pytest.approx(mp[key], rel=1e-3, abs=1e-4), key
