@@ -24,24 +24,33 @@ import torch
 from .networks import CriticEnsemble, EnsembleLinear
 
 
+def _forward(critic: CriticEnsemble, obs: torch.Tensor, act: torch.Tensor):
+    """(linear layers, xs, masks, q [N, B]) of a no-grad forward: xs[l] is the input of layer l, masks[l]
+    where its output is positive (the ReLU's derivative, held fixed)."""
+    lins = [m for m in critic.net if isinstance(m, EnsembleLinear)]
+    if len(lins) != sum(isinstance(m, torch.nn.ReLU) for m in critic.net) + 1:
+        raise ValueError("the hand-derived gradients need an ensemble MLP of Linear/ReLU pairs and a Linear head")
+    n = critic.num_critics
+    with torch.no_grad():
+        x = torch.cat([obs.unsqueeze(0).expand(n, -1, -1), act.unsqueeze(0).expand(n, -1, -1)], dim=-1)
+        xs, masks = [x], []
+        for lin in lins[:-1]:
+            z = torch.baddbmm(lin.bias, xs[-1], lin.weight)  # [N, B, H]
+            masks.append(z > 0)
+            xs.append(torch.relu(z))
+        q = torch.baddbmm(lins[-1].bias, xs[-1], lins[-1].weight).squeeze(-1)  # [N, B]
+    return lins, xs, masks, q
+
+
 def critic_loss_backward(critic: CriticEnsemble, obs: torch.Tensor, act: torch.Tensor, target: torch.Tensor,
                          eta: float, diversity: Callable[[torch.Tensor], torch.Tensor]
                          ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Sets `.grad` of every critic parameter to that of  sum_j mean_b (Q_j - y)^2 + eta * diversity(G)  and
     returns (q [N, B], td, div), all detached. obs [B, o], act [B, A], target [B]."""
-    lins = [m for m in critic.net if isinstance(m, EnsembleLinear)]
-    if len(lins) != sum(isinstance(m, torch.nn.ReLU) for m in critic.net) + 1:
-        raise ValueError("critic_loss_backward needs an ensemble MLP of Linear/ReLU pairs and a Linear head")
-    n, (b, o) = critic.num_critics, obs.shape
+    b, o = obs.shape
+    lins, xs, masks, q = _forward(critic, obs, act)
+    head = lins[-1]
     with torch.no_grad():
-        x = torch.cat([obs.unsqueeze(0).expand(n, -1, -1), act.unsqueeze(0).expand(n, -1, -1)], dim=-1)
-        xs, masks = [x], []  # xs[l]: the input of lins[l]; masks[l]: where lins[l]'s output is positive
-        for lin in lins[:-1]:
-            z = torch.baddbmm(lin.bias, xs[-1], lin.weight)  # [N, B, H]
-            masks.append(z > 0)
-            xs.append(torch.relu(z))
-        head = lins[-1]
-        q = torch.baddbmm(head.bias, xs[-1], head.weight).squeeze(-1)  # [N, B]
         vs = [masks[-1] * head.weight.transpose(1, 2)]  # dQ/dz of the last hidden layer, [N, B, H]
         for lin, m in zip(lins[len(masks) - 1:0:-1], masks[-2::-1], strict=True):
             vs.insert(0, m * torch.bmm(vs[0], lin.weight.transpose(1, 2)))
@@ -76,19 +85,12 @@ def min_critic_action_grad(critic: CriticEnsemble, obs: torch.Tensor, act: torch
     """(min_j Q_j(s, a) [B], its gradient w.r.t. a [B, A]) without autograd. Only the member that attains
     the minimum at a sample passes gradient back there (as autograd's backward of `min`), so each sample's
     input gradient is taken through that member alone: one member's worth of backward matmuls instead of N."""
-    lins = [m for m in critic.net if isinstance(m, EnsembleLinear)]
-    n, o = critic.num_critics, obs.shape[1]
+    o = obs.shape[1]
+    lins, _, masks, q = _forward(critic, obs, act)
     with torch.no_grad():
-        x = torch.cat([obs.unsqueeze(0).expand(n, -1, -1), act.unsqueeze(0).expand(n, -1, -1)], dim=-1)
-        masks = []
-        for lin in lins[:-1]:
-            z = torch.baddbmm(lin.bias, x, lin.weight)
-            masks.append(z > 0)
-            x = torch.relu(z)
-        q = torch.baddbmm(lins[-1].bias, x, lins[-1].weight).squeeze(-1)  # [N, B]
         q_min, j_min = q.min(dim=0)
         grad = torch.empty_like(act)
-        for j in range(n):
+        for j in range(critic.num_critics):
             rows = (j_min == j).nonzero().squeeze(-1)
             if not len(rows):
                 continue
