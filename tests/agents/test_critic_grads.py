@@ -36,7 +36,7 @@ def test_critic_loss_gradient_equals_autograd(layers, eta):
     q2, td, div2 = critic_loss_backward(critic, obs, act, target, eta, diversity_term)
     torch.testing.assert_close(q2, q.detach(), rtol=1e-13, atol=1e-13)
     assert float(td) == pytest.approx(float(((q.detach() - target) ** 2).mean(dim=1).sum()), rel=1e-13)
-    assert float(div2) == pytest.approx(float(div), rel=1e-12)
+    assert float(div2) == pytest.approx(float(div.detach()), rel=1e-12)
     for name, p in critic.named_parameters():
         torch.testing.assert_close(p.grad, want[name], rtol=1e-10, atol=1e-13, msg=name)
 
