@@ -56,6 +56,7 @@ class GridRunSpec:
     checkpoint_every: int = 5
     goal: tuple[float, float] = (4.0, 8.0)
     bf16: bool = False  # bf16 autocast of the networks' forward passes
+    manual_grad: bool = False  # SACConfig(manual_critic_grad=True): the same losses, hand-derived gradients
 
     def __post_init__(self):
         if self.agent not in AGENTS:
@@ -86,6 +87,8 @@ class GridRunSpec:
             tags.append((f"_g{self.goal[0]:g},{self.goal[1]:g}", f" goal({self.goal[0]:g},{self.goal[1]:g})"))
         if self.bf16:
             tags.append(("_bf16", " bf16"))
+        if self.manual_grad:
+            tags.append(("_mg", " manual grad"))
         # Not varied by the study so far, but they change training: a run that varies them needs its own dir.
         if self.layers != _DEFAULTS["layers"]:
             tags.append((f"_L{self.layers}", f" {self.layers} layers"))
@@ -133,7 +136,7 @@ def sac_config_for(spec: GridRunSpec, device: str = "cpu", autocast_bf16: bool =
     return SACConfig(obs_dim=2, act_dim=2, num_critics=spec.num_critics, eta=spec.eta, hidden=spec.hidden,
                      layers=spec.layers, lr=spec.lr, batch_size=spec.batch_size, target_entropy=spec.target_entropy,
                      init_alpha=1.0 if spec.alpha is None else spec.alpha, auto_alpha=spec.alpha is None,
-                     device=device, autocast_bf16=autocast_bf16)
+                     device=device, autocast_bf16=autocast_bf16, manual_critic_grad=spec.manual_grad)
 
 
 def run_gridworld(spec: GridRunSpec, out_dir: str | Path, device: str = "cpu", resume: bool = True,

@@ -17,7 +17,6 @@ Runs resume from their checkpoints (`--no-resume` to start over).
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import multiprocessing as mp
 import signal
@@ -56,7 +55,7 @@ def preset_spec(preset: str, agent: str, k: int, seed: int = 0, **overrides) -> 
 def build_specs(args) -> list[GridRunSpec]:
     p = PRESETS[args.preset]
     common = {"hidden": args.hidden or None, "epochs": args.epochs or None, "num_rollouts": args.rollouts or None,
-              "updates_per_epoch": args.updates or None}
+              "updates_per_epoch": args.updates or None, "manual_grad": args.manual_grad or None}
     ravl = {"num_critics": args.ravl_critics or None, "eta": args.ravl_eta}
     return [preset_spec(args.preset, agent, k, seed, **common, **(ravl if agent == "ravl" else {}))
             for k in ((args.k,) if args.k else p["ks"]) for agent in args.agents.split(",")
@@ -349,52 +348,3 @@ def write_report(runs: list[dict], out: Path) -> int:
     print("\n" + text)
     print(f"Figures: {', '.join(sorted(p.name for p in out.glob('figure*.png')))} in {out}/")
     return 0
-
-
-def add_parser(subparsers, command: str) -> None:
-    p = subparsers.add_parser(command, help="reproduce the paper's grid-world edge-of-reach experiment",
-                              description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("experiment", choices=["gridworld"])
-    p.add_argument("--preset", choices=[*sorted(PRESETS), "study"], default="demo")
-    p.add_argument("--seeds", type=int, default=None, help="seeds per agent (default: preset)")
-    p.add_argument("--agents", default="sac,oracle,ravl", help="comma-separated subset of sac,oracle,ravl")
-    p.add_argument("--epochs", type=int, default=None)
-    p.add_argument("--k", type=int, default=None, help="rollout length (default: preset)")
-    p.add_argument("--hidden", type=int, default=None)
-    p.add_argument("--rollouts", type=int, default=None, help="rollouts per epoch")
-    p.add_argument("--updates", type=int, default=None, help="updates per epoch")
-    p.add_argument("--ravl-critics", type=int, default=None)
-    p.add_argument("--ravl-eta", type=float, default=None)
-    p.add_argument("--jobs", type=int, default=2, help="runs in parallel (one core each)")
-    p.add_argument("--device", default="cpu")
-    p.add_argument("--out", default="runs/gridworld")
-    p.add_argument("--no-resume", action="store_true")
-    p.add_argument("--summarize", action="store_true", help="only print the table of every run under --out")
-    p.add_argument("--verdicts", action="store_true",
-                   help="only print, per setting of every run under --out, in how many seeds it learned, stayed "
-                        "bounded, overestimated, and did both (agents.study_verdicts)")
-    p.add_argument("--compare", nargs=2, metavar=("A", "B"), default=None,
-                   help="with --verdicts: only set two settings' counts side by side with Fisher's exact test; "
-                        "each a setting's label or a run-name pattern, e.g. 'ravl_k10_N3_eta0.01_w64_*'")
-    p.add_argument("--pending", action="store_true",
-                   help="only list the --preset study runs not yet finished under --out, in the order workers "
-                        "take them")
-    p.add_argument("--archive", metavar="DIR", default=None,
-                   help="only copy every run's spec, metrics, history, final policy and critics (not its checkpoint) "
-                        "from --out into DIR, e.g. results/gridworld (then --summarize --out DIR works there)")
-    p.add_argument("--finished-in", metavar="DIR", default="results/gridworld",
-                   help="with --preset study or --pending: runs finished in this archive (an --archive copy) "
-                        "count as finished and are not trained again (default results/gridworld; 'none' "
-                        "retrains them)")
-    p.add_argument("--only", action="append", default=[], metavar="PATTERN",
-                   help="with --preset study or --pending: only the study runs whose group or run name matches "
-                        "this shell pattern (repeatable), e.g. --only alpha --only 'ravl_k10_*_ret50'")
-    p.add_argument("--probe", nargs="+", metavar="RUN_DIR", default=None,
-                   help="only print what each run's critic believes from the start to the goal, against the "
-                        "true values (agents.gridworld_probe)")
-    p.add_argument("--plot", nargs="+", metavar="RUN_DIR", default=None,
-                   help="only draw figures 2-4 and results.md for these run directories (e.g. archived study "
-                        "runs under results/gridworld), grouped by k and agent, into --figures")
-    p.add_argument("--figures", metavar="DIR", default="runs/gridworld/plots",
-                   help="where --plot writes (default runs/gridworld/plots)")
-    p.set_defaults(func=reproduce_gridworld)

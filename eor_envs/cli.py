@@ -12,7 +12,7 @@ import sys
 
 # command -> module defining add_parser(subparsers, command); `args.func(args)` runs the command.
 COMMANDS = {
-    "reproduce": "agents.reproduce",
+    "reproduce": "agents.reproduce_cli",
     "train": "agents.train_cli",
     "datasets": "eor_envs.data.cli",
     "evaluate": "eor_envs.evaluation",

@@ -45,6 +45,16 @@ def test_the_paper_group_runs_are_runs_of_preset_paper():
     assert paper and set(paper) <= preset
 
 
+def test_manual_grad_runs_are_named_and_configured_apart():
+    from agents.gridworld import sac_config_for
+
+    argv = ["reproduce", "gridworld", "--agents", "ravl", "--manual-grad"]
+    spec, = build_specs(build_parser(argv).parse_args(argv))
+    plain, = build_specs(build_parser(argv[:-1]).parse_args(argv[:-1]))
+    assert spec.run_name == plain.run_name + "_mg" and replace(spec, manual_grad=False) == plain
+    assert sac_config_for(spec).manual_critic_grad and not sac_config_for(plain).manual_critic_grad
+
+
 def test_fixed_alpha_runs_are_named_and_configured_apart():
     from agents.gridworld import sac_config_for
 
