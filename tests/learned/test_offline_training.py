@@ -103,7 +103,10 @@ def test_run_names_tag_what_differs_from_the_defaults():
     assert OfflineSpec("bc", "eor/hopper/medium-v0", seed=2).run_name == "bc_hopper-medium-v0_s2"
     name = OfflineSpec("mopo", "eor/hopper/medium-v0", penalty_coef=5.0, rollout_length=1, epochs=9).run_name
     assert name == "mopo_hopper-medium-v0_s0_k1_lam5.0"
-    assert OfflineSpec("edac", "eor/hopper/medium-v0", manual_grad=True).run_name == "edac_hopper-medium-v0_s0_mg"
+    fast = OfflineSpec("edac", "eor/hopper/medium-v0", manual_grad=True)
+    assert fast.run_name == "edac_hopper-medium-v0_s0_mg"
+    from agents.offline import _agent
+    assert _agent(fast, fast.hyperparameters(), 11, 3, "cpu").config.manual_critic_grad
 
 
 def test_a_run_made_before_a_setting_existed_still_resumes(dataset, tiny_model, tmp_path):
