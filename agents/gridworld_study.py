@@ -49,7 +49,7 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               {3, 4, 5, 7} without the term (eta = 0, 3 seeds), N = 4 with eta = 1 (3 seeds), eta = 0.1 at N = 3-5,
               7 and 10, then eta = 0.01 at N = 3-5 and 0.03 at N = 3 (3 seeds), 0.03 at N = 4, 0.3, 3 and 10
               and N = 6, 8, 9 (seed 0); seeds 3-5 of N = 3 (then of N = 4) with eta = 0.01 and with eta = 0;
-              then seeds 6-15 of N = 3 with eta = 0.01 and eta = 0, alternating.
+              then seeds 6-19 of N = 3 with eta = 0.01 and eta = 0, alternating.
               (eta = 0.01 at N = 3 (3 seeds) and 4 at k = 5 are in ravl-sweep.)
 """
 
@@ -290,9 +290,9 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     out += [("k10-sweep", replace(k10, num_critics=4, eta=eta, seed=seed)) for seed in (3, 4, 5) for eta in (0.01, 0.0)]
     out += small_eta[3:]
     # (2026-12-17, fifth session) 6 seeds of N = 3 did not separate eta = 0.01 from eta = 0 (learned 3 vs 2,
-    # overestimated 0 vs 2; Fisher p = 0.5, 0.23): seeds 6-15 of both, alternating, so a partial set stays paired.
+    # overestimated 0 vs 2; Fisher p = 0.5, 0.23): seeds 6-19 of both, alternating, so a partial set stays paired.
     out += [("k10-sweep", replace(k10, num_critics=3, eta=eta, seed=seed))
-            for seed in range(6, 16) for eta in (0.01, 0.0)]
+            for seed in range(6, 20) for eta in (0.01, 0.0)]
     return out
 
 
