@@ -10,7 +10,9 @@ both agree, 1.259 GFLOP, on the update without the diversity term).
 the same updates with pytest-benchmark. The target is stated against the burst peak; the sustained
 matmul rate over the same seconds is printed beside it, since a shared VM rarely keeps its burst up.
 `python -m agents.benchmark --corl PATH/TO/CORL/algorithms/offline/edac.py` times CORL's EDAC update beside
-ours (CORL is not a dependency: point at a checkout of github.com/corl-team/CORL).
+ours (CORL is not a dependency: point at a checkout of github.com/corl-team/CORL). `--manual-grad` times
+`SACConfig(manual_critic_grad=True)` (the hand-derived gradients of agents/common/critic_grads.py); with
+`--corl` it adds that update as a third contender in the same alternating rounds.
 """
 
 from __future__ import annotations
