@@ -291,6 +291,7 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     out += small_eta[3:]
     # (2026-12-17, fifth session) 6 seeds of N = 3 did not separate eta = 0.01 from eta = 0 (learned 3 vs 2,
     # overestimated 0 vs 2; Fisher p = 0.5, 0.23): seeds 6-19 of both, alternating, so a partial set stays paired.
+    # (Over the 20: learned 10 vs 8, overestimated 3 vs 4, p = 0.38, 0.50: no difference.)
     out += [("k10-sweep", replace(k10, num_critics=3, eta=eta, seed=seed))
             for seed in range(6, 20) for eta in (0.01, 0.0)]
     return out
