@@ -71,15 +71,13 @@ def verdict_rows(runs: list[dict]) -> list[dict]:
         rs = sorted(rs, key=lambda r: r["spec"]["seed"])
         vs = [run_verdict(r["metrics"]) for r in rs]
         spec = rs[0]["spec"]
-
-        def count(key, vs=vs):
-            return f"{sum(v[key] for v in vs)}/{len(vs)}"
+        counts = {key: sum(v[key] for v in vs) for key in VERDICTS}
         rows.append({
-            "n": len(vs), **{f"_{key}": sum(v[key] for v in vs) for key in VERDICTS},
+            "n": len(vs), **{f"_{key}": c for key, c in counts.items()},
+            **{key: f"{c}/{len(vs)}" for key, c in counts.items()},
             "_runs": [r["dir"].name for r in rs],
             "setting": label, "k": spec["k"], "seeds": ",".join(str(r["spec"]["seed"]) for r in rs),
-            "epochs": "/".join(str(v["epoch"]) for v in vs), "learned": count("learned"),
-            "bounded": count("bounded"), "overestimating": count("overestimating"), "both": count("both"),
+            "epochs": "/".join(str(v["epoch"]) for v in vs),
             "per_seed": "; ".join(f"{v['score']:.0f}, {v['q_min']:.0f}..{v['q_max']:.0f}" for v in vs),
             "_key": (spec["k"], _AGENT_ORDER.get(spec["agent"], 9), spec["num_critics"], spec["eta"], label),
         })
