@@ -90,8 +90,11 @@ def min_critic_action_grad(critic: CriticEnsemble, obs: torch.Tensor, act: torch
     with torch.no_grad():
         q_min, j_min = q.min(dim=0)
         grad = torch.empty_like(act)
-        for j in range(critic.num_critics):
-            rows = (j_min == j).nonzero().squeeze(-1)
+        # Samples grouped by their argmin member with one host sync (the group sizes), not one per member:
+        # a stable sort keeps each group's rows ascending, as `nonzero` would give them.
+        order = torch.argsort(j_min, stable=True)
+        sizes = torch.bincount(j_min, minlength=critic.num_critics).tolist()
+        for j, rows in enumerate(torch.split(order, sizes)):
             if not len(rows):
                 continue
             v = masks[-1][j, rows] * lins[-1].weight[j, :, 0]  # [n_j, H] = dQ_j/dz of the last hidden layer
