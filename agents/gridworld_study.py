@@ -49,7 +49,8 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               {3, 4, 5, 7} without the term (eta = 0, 3 seeds), N = 4 with eta = 1 (3 seeds), eta = 0.1 at N = 3-5,
               7 and 10, then eta = 0.01 at N = 3-5 and 0.03 at N = 3 (3 seeds), 0.03 at N = 4, 0.3, 3 and 10
               and N = 6, 8, 9 (seed 0); seeds 3-5 of N = 3 (then of N = 4) with eta = 0.01 and with eta = 0;
-              then seeds 6-19 of N = 3 with eta = 0.01 and eta = 0, alternating.
+              then seeds 6-19 of N = 3 with eta = 0.01 and eta = 0, alternating; then (`grid_fill_specs`)
+              every cell of N in {3, 4, 5, 7, 10} x eta in {0, 0.01, 0.1, 1, 10} not yet listed, to 3 seeds.
               (eta = 0.01 at N = 3 (3 seeds) and 4 at k = 5 are in ravl-sweep.)
 """
 
@@ -294,7 +295,21 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     # (Over the 20: learned 10 vs 8, overestimated 3 vs 4, p = 0.38, 0.50: no difference.)
     out += [("k10-sweep", replace(k10, num_critics=3, eta=eta, seed=seed))
             for seed in range(6, 20) for eta in (0.01, 0.0)]
+    out += grid_fill_specs(k10, {s.run_name for _, s in out})
     return out
+
+
+GRID_N = (3, 4, 5, 7, 10)
+GRID_ETA = (0.0, 0.01, 0.1, 1.0, 10.0)
+
+
+def grid_fill_specs(k10: GridRunSpec, listed: set[str]) -> list[tuple[str, GridRunSpec]]:
+    """(2026-12-17, sixth session) The issue's sweep, N from 3 to 10 by eta from 0 to 10 at k = 10, filled to
+    3 seeds per cell: the runs of that grid not listed before (`listed`: run names), seed 0 of every cell
+    first, then seeds 1, 2, the smaller ensembles first within each (faster, and the closer to learning)."""
+    cells = [(n, eta) for n in GRID_N for eta in GRID_ETA]
+    specs = [replace(k10, num_critics=n, eta=eta, seed=seed) for seed in (0, 1, 2) for n, eta in cells]
+    return [("k10-sweep", s) for s in specs if s.run_name not in listed]
 
 
 def group_of(run_name: str) -> str:
