@@ -69,6 +69,7 @@ _SAC = GridRunSpec(agent="sac", k=5, epochs=40)
 _ORACLE = replace(_SAC, agent="oracle")
 _RAVL = replace(_SAC, agent="ravl", num_critics=3, eta=1.0)
 MAIN = (_SAC, _ORACLE, _RAVL)
+K10 = replace(_RAVL, k=10, epochs=50)  # the k10 and k10-sweep groups' RAVL: the paper's k, width 64, auto alpha
 
 
 def _paper(agent: str, seed: int = 0, k: int = 10) -> GridRunSpec:
@@ -186,7 +187,7 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     # At k = 10 the goal is inside the reach and SAC collapsed in 2 of 3 seeds: the one setting here
     # where a fix has something to fix and something to learn. A 10-critic ensemble without (SAC-N)
     # and a 5-critic one with the diversity term.
-    k10 = replace(_RAVL, k=10, epochs=50)
+    k10 = K10
     out += [("k10", replace(k10, num_critics=10, eta=0.0, seed=seed)) for seed in (1, 2, 0)]
     # Every bounded agent at k = 10 stopped exploring (alpha -> 1e-4..1e-5, policy parked at mu0) before it
     # found the goal: with target entropy 0, do the oracle fix and the 10-critic min learn?

@@ -255,13 +255,16 @@ def reproduce_gridworld(args) -> int:
     if args.summarize:
         print(summarize(out))
         return 0
-    if args.compare and not args.verdicts:
-        raise SystemExit("--compare goes with --verdicts (it compares two settings' verdict counts)")
+    if (args.compare or args.grid) and not args.verdicts:
+        raise SystemExit("--compare and --grid go with --verdicts (they show verdict counts)")
+    if args.compare and args.grid:
+        raise SystemExit("--compare and --grid are two views: give one")
     if args.verdicts:
-        from .study_verdicts import compare_table, verdict_table
+        from .study_verdicts import compare_table, grid_tables, verdict_table
 
         try:
-            print(compare_table(out, *args.compare) if args.compare else verdict_table(out))
+            print(compare_table(out, *args.compare) if args.compare
+                  else grid_tables(out) if args.grid else verdict_table(out))
         except (FileNotFoundError, ValueError) as e:
             raise SystemExit(f"error: {e}") from None
         return 0

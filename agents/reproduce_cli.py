@@ -35,6 +35,9 @@ def add_parser(subparsers, command: str) -> None:
     p.add_argument("--compare", nargs=2, metavar=("A", "B"), default=None,
                    help="with --verdicts: only set two settings' counts side by side with Fisher's exact test; "
                         "each a setting's label or a run-name pattern, e.g. 'ravl_k10_N3_eta0.01_w64_*'")
+    p.add_argument("--grid", action="store_true",
+                   help="with --verdicts: only show the k = 10 sweep of RAVL's N and eta (width 64, auto alpha, "
+                        "50 epochs; SAC as N = 2) as one N x eta matrix per verdict")
     p.add_argument("--pending", action="store_true",
                    help="only list the --preset study runs not yet finished under --out, in the order workers "
                         "take them")

@@ -15,13 +15,15 @@ its epochs column says so):
   is added to the margin, so a fixed-alpha run is not called overestimating for its entropy plateau;
 - both: learned, bounded and not overestimating.
 
-`--verdicts --compare A B` sets two settings' counts side by side with Fisher's exact test per verdict (the
+`--verdicts --grid` shows the k = 10 sweep as N x eta matrices (`grid_tables`); `--verdicts --compare A B`
+sets two settings' counts side by side with Fisher's exact test per verdict (the
 seeds of a setting as independent trials): whether a difference in, say, 3 of 6 against 2 of 6 is more than
 chance.
 """
 
 from __future__ import annotations
 
+from dataclasses import asdict, replace
 from fnmatch import fnmatchcase
 from math import comb
 from pathlib import Path
@@ -107,6 +109,40 @@ def verdict_table(root: Path) -> str:
           f"(agents/study_verdicts.py).\n\n")
     md += "| " + " | ".join(names.get(h, h) for h in head) + " |\n|" + "---|" * len(head) + "\n"
     md += "".join("| " + " | ".join(str(r[h]) for h in head) + " |\n" for r in rows)
+    return md
+
+
+def _spec_label(spec) -> str:
+    return run_label({**asdict(spec), "label": spec.label})
+
+
+def grid_tables(root: Path) -> str:
+    """The k = 10 sweep of RAVL's N and eta (issue 3's deliverable 6(c); the setting of
+    `agents.gridworld_study.K10`, SAC as N = 2, eta = 0) as one N x eta matrix per verdict, each cell
+    "verdict count/seeds" over the runs under `root` ("-": not run). Rows and columns are the sweep's
+    (`GRID_N`, `GRID_ETA`) and any other N or eta with a run."""
+    from .gridworld_study import GRID_ETA, GRID_N, K10
+
+    def cell_label(n: int, eta: float) -> str:
+        spec = replace(K10, agent="sac", num_critics=2, eta=0.0) if n == 2 else replace(K10, num_critics=n, eta=eta)
+        return _spec_label(spec)
+
+    cells = {}
+    for r in _rows_under(root):
+        n, eta = r["_key"][2], r["_key"][3]
+        if (n > 2 or eta == 0.0) and r["setting"] == cell_label(n, eta):
+            cells[(n, eta)] = r
+    ns = sorted({n for n, _ in cells} | set(GRID_N))
+    etas = sorted({eta for _, eta in cells} | set(GRID_ETA))
+    setting = _spec_label(K10).split("] ", 1)[1]
+    md = (f"Setting: k = {K10.k}, {setting}, auto alpha (the k10-sweep group; N = 2 is SAC). "
+          f"Cells: seeds with that verdict / seeds run (- = not run); verdicts as in --verdicts.\n")
+    for key in VERDICTS:
+        md += (f"\n{key}:\n\n| N \\ eta | " + " | ".join(f"{e:g}" for e in etas) + " |\n|"
+               + "---|" * (len(etas) + 1) + "\n")
+        for n in ns:
+            vals = [cells.get((n, e)) for e in etas]
+            md += f"| {n} | " + " | ".join(f"{r[f'_{key}']}/{r['n']}" if r else "-" for r in vals) + " |\n"
     return md
 
 

@@ -148,8 +148,8 @@ def _write_run(root, name: str, seed: int, scores, q_means, errs, alpha: float =
 
     from agents.gridworld import GridRunSpec
 
-    fields = {"num_critics": 4, "eta": 1.0, **spec_fields}
-    spec = GridRunSpec(agent="ravl", k=10, epochs=len(scores), seed=seed, **fields)
+    fields = {"agent": "ravl", "num_critics": 4, "eta": 1.0, "epochs": len(scores), **spec_fields}
+    spec = GridRunSpec(k=10, seed=seed, **fields)
     d = root / name
     d.mkdir(parents=True)
     (d / "spec.json").write_text(json.dumps({**asdict(spec), "label": spec.label}))
@@ -210,7 +210,36 @@ def test_compare_sets_two_settings_side_by_side(tmp_path):
     assert "| overestimating | 0/4 | 4/4 | 1.000 | 0.014 |" in table
     with pytest.raises(ValueError, match="must match exactly one setting.*matches 2"):
         compare_table(tmp_path, "ravl_*", "ravl_eta0_*")
-    with pytest.raises(SystemExit, match="--compare goes with --verdicts"):
+    with pytest.raises(SystemExit, match="--compare and --grid go with --verdicts"):
         main(["reproduce", "gridworld", "--compare", "a", "b", "--out", str(tmp_path)])
     with pytest.raises(SystemExit, match="matches 0: none"):
         main(["reproduce", "gridworld", "--verdicts", "--compare", "x*", "ravl_eta0_*", "--out", str(tmp_path)])
+
+
+def test_grid_sets_the_k10_sweep_out_as_n_by_eta_matrices(tmp_path, capsys):
+    from agents.study_verdicts import grid_tables
+
+    sweep = {"epochs": 50}  # the k10-sweep setting (agents.gridworld_study.K10) but for N, eta and seed
+    _write_run(tmp_path, "n3_e001_s0", 0, [10, 99], [50, 90], [-20, -5], num_critics=3, eta=0.01, **sweep)
+    _write_run(tmp_path, "n3_e001_s1", 1, [0, 0], [20, 60], [15, 60], num_critics=3, eta=0.01, **sweep)
+    _write_run(tmp_path, "sac_s0", 0, [0, 0], [50, 500], [40, 400], agent="sac", num_critics=2, eta=0.0, **sweep)
+    _write_run(tmp_path, "n6_e3_s0", 0, [0, 0], [5, 6], [1, 1], num_critics=6, eta=3.0, **sweep)
+    _write_run(tmp_path, "w128", 0, [10, 99], [50, 90], [-20, -5], num_critics=3, eta=0.0, hidden=128, **sweep)
+    _write_run(tmp_path, "e40", 0, [10, 99], [50, 90], [-20, -5], num_critics=3, eta=0.0)  # 2 epochs: not E50
+    text = grid_tables(tmp_path)
+
+    def matrix(verdict):
+        block = text.split(f"\n{verdict}:\n\n")[1].split("\n\n")[0].splitlines()
+        head = [c.strip() for c in block[0].strip("|").split("|")][1:]
+        return {(int(r.split("|")[1]), e): c.strip() for r in block[2:]
+                for e, c in zip(head, r.strip("|").split("|")[1:], strict=True)}
+
+    learned, over = matrix("learned"), matrix("overestimating")
+    assert learned[(3, "0.01")] == "1/2" and over[(3, "0.01")] == "1/2"
+    assert learned[(2, "0")] == "0/1" and over[(2, "0")] == "1/1"
+    assert learned[(6, "3")] == "0/1"  # a size and weight outside the sweep's grid get a row and a column
+    assert learned[(3, "0")] == "-" and learned[(10, "10")] == "-"  # width 128 and 2-epoch runs are other settings
+    main(["reproduce", "gridworld", "--verdicts", "--grid", "--out", str(tmp_path)])
+    assert capsys.readouterr().out.strip() == text.strip()
+    with pytest.raises(SystemExit, match="two views"):
+        main(["reproduce", "gridworld", "--verdicts", "--grid", "--compare", "a", "b", "--out", str(tmp_path)])
