@@ -51,6 +51,7 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               and N = 6, 8, 9 (seed 0); seeds 3-5 of N = 3 (then of N = 4) with eta = 0.01 and with eta = 0;
               then seeds 6-19 of N = 3 with eta = 0.01 and eta = 0, alternating; then (`grid_fill_specs`)
               every cell of N in {3, 4, 5, 7, 10} x eta in {0, 0.01, 0.1, 1, 10} not yet listed, to 3 seeds.
+  (last)      seeds 1, 2 of every goal-2,4, factors and entropy setting run with seed 0 alone (`more_seed_specs`).
               (eta = 0.01 at N = 3 (3 seeds) and 4 at k = 5 are in ravl-sweep.)
 """
 
@@ -297,7 +298,23 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     out += [("k10-sweep", replace(k10, num_critics=3, eta=eta, seed=seed))
             for seed in range(6, 20) for eta in (0.01, 0.0)]
     out += grid_fill_specs(k10, {s.run_name for _, s in out})
+    out += more_seed_specs(out)
     return out
+
+
+MORE_SEEDS = ("goal-2,4", "factors", "entropy")
+
+
+def more_seed_specs(listed: list[tuple[str, GridRunSpec]]) -> list[tuple[str, GridRunSpec]]:
+    """(2026-12-17, sixth session) The question-(b) settings run with seed 0 alone (goal position, rollouts and
+    updates per epoch, bf16, target entropy): seeds 1, 2 of each, so every factor has 3 seeds. The factors
+    group's k = 5 SAC runs first (the cheapest), then goal-2,4, then entropy; seed 1 of each before seed 2."""
+    seed0 = [(g, s) for g, s in listed if g in MORE_SEEDS and s.seed == 0]
+    names = {s.run_name for _, s in listed}
+    out = [(g, replace(s, seed=seed)) for seed in (1, 2) for g, s in seed0]
+    out = [(g, s) for g, s in out if s.run_name not in names]
+    cost = {"factors": 0, "goal-2,4": 1, "entropy": 2}
+    return sorted(out, key=lambda gs: (cost[gs[0]], gs[1].seed))
 
 
 GRID_N = (3, 4, 5, 7, 10)
