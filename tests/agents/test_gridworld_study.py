@@ -37,6 +37,18 @@ def test_every_study_run_has_its_own_directory_and_group():
     assert group_of("something_else") == "other"
 
 
+def test_the_k10_sweep_grid_and_the_factor_settings_have_3_seeds_each():
+    from agents.gridworld_study import GRID_ETA, GRID_N, K10, MORE_SEEDS
+
+    names = {s.run_name for _, s in study_specs()}
+    for n in GRID_N:
+        for eta in GRID_ETA:
+            assert {replace(K10, num_critics=n, eta=eta, seed=seed).run_name for seed in (0, 1, 2)} <= names
+    for group, spec in study_specs():
+        if group in MORE_SEEDS:
+            assert {replace(spec, seed=seed).run_name for seed in (0, 1, 2)} <= names, spec.run_name
+
+
 def test_the_paper_group_runs_are_runs_of_preset_paper():
     argv = ["reproduce", "gridworld", "--preset", "paper"]
     args = build_parser(argv).parse_args(argv)
