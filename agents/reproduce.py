@@ -226,7 +226,7 @@ def _pool(jobs: int):
 
 
 def _study_worker(job) -> int:
-    from .gridworld_study import run_worker
+    from .study_runner import run_worker
 
     return run_worker(*job)
 
@@ -275,14 +275,15 @@ def reproduce_gridworld(args) -> int:
     if args.only:
         if not (args.pending or args.preset == "study"):
             raise SystemExit("--only selects runs of --preset study (or of --pending)")
-        from .gridworld_study import select, study_specs
+        from .gridworld_study import study_specs
+        from .study_runner import select
 
         try:
             select(study_specs(), args.only)  # a pattern matching nothing: say so before starting workers
         except ValueError as e:
             raise SystemExit(f"error: {e}") from None
     if args.pending:
-        from .gridworld_study import pending_report
+        from .study_runner import pending_report
 
         print(pending_report(out, args.only, _finished_in(args)))
         return 0

@@ -15,11 +15,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-import agents.gridworld_study as gridworld_study
+import agents.study_runner as study_runner
 from agents.gridworld import GridRunSpec
 from agents.gridworld_diagnostics import normalized_score
-from agents.gridworld_study import MAIN, claim_next, group_of, pending_report, release, select, study_specs
+from agents.gridworld_study import MAIN, group_of, study_specs
 from agents.reproduce import build_specs
+from agents.study_claims import claim_next, release
+from agents.study_runner import pending_report, select
 from eor_envs.cli import build_parser
 from eor_envs.gridworld.core import GridWorldParams, optimal_actions, sample_starts
 from eor_envs.gridworld.values import undiscounted_return
@@ -173,8 +175,8 @@ def test_runs_finished_in_the_archive_are_neither_pending_nor_trained_again(tmp_
         (out / spec.run_name / "history.pt").write_bytes(b"x")
         (out / spec.run_name / "metrics.csv").write_text("epoch\n" + "\n".join(map(str, range(1, spec.epochs + 1))))
 
-    monkeypatch.setattr(gridworld_study, "run_gridworld", train)
-    assert gridworld_study.run_worker(out, only=["alpha"], finished_in=archive) == len(alpha) - 1
+    monkeypatch.setattr(study_runner, "run_gridworld", train)
+    assert study_runner.run_worker(out, only=["alpha"], finished_in=archive) == len(alpha) - 1
     assert trained == alpha[1:]
     argv = ["reproduce", "gridworld", "--pending", "--only", "alpha", "--out", str(out)]
     assert build_parser(argv).parse_args(argv).finished_in == "results/gridworld"  # the repository's archive
