@@ -32,6 +32,7 @@ import numpy as np
 
 from eor_envs.gridworld.core import GridWorldParams
 
+from .gridworld import GridRunSpec
 from .reproduce import LEARNED_SCORE, OVERESTIMATE_BY, overestimates, run_label
 
 GAMMA = GridWorldParams().gamma
@@ -77,7 +78,7 @@ def verdict_rows(runs: list[dict]) -> list[dict]:
         rows.append({
             "n": len(vs), **{f"_{key}": c for key, c in counts.items()},
             **{key: f"{c}/{len(vs)}" for key, c in counts.items()},
-            "_runs": [r["dir"].name for r in rs],
+            "_runs": [r["dir"].name for r in rs], "_spec": spec,
             "setting": label, "k": spec["k"], "seeds": ",".join(str(r["spec"]["seed"]) for r in rs),
             "epochs": "/".join(str(v["epoch"]) for v in vs),
             "per_seed": "; ".join(f"{v['score']:.0f}, {v['q_min']:.0f}..{v['q_max']:.0f}" for v in vs),
@@ -112,7 +113,8 @@ def verdict_table(root: Path) -> str:
     return md
 
 
-def _spec_label(spec) -> str:
+def _spec_label(spec: GridRunSpec) -> str:
+    """The --verdicts setting label of a spec (as of a run of it)."""
     return run_label({**asdict(spec), "label": spec.label})
 
 
@@ -129,7 +131,7 @@ def grid_tables(root: Path) -> str:
 
     cells = {}
     for r in _rows_under(root):
-        n, eta = r["_key"][2], r["_key"][3]
+        n, eta = r["_spec"]["num_critics"], r["_spec"]["eta"]
         if (n > 2 or eta == 0.0) and r["setting"] == cell_label(n, eta):
             cells[(n, eta)] = r
     ns = sorted({n for n, _ in cells} | set(GRID_N))
