@@ -293,7 +293,7 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     # (Over the 20: learned 10 vs 8, overestimated 3 vs 4, p = 0.38, 0.50: no difference.)
     out += [("k10-sweep", replace(k10, num_critics=3, eta=eta, seed=seed))
             for seed in range(6, 20) for eta in (0.01, 0.0)]
-    out += grid_fill_specs(k10, {s.run_name for _, s in out})
+    out += grid_fill_specs({s.run_name for _, s in out})
     out += more_seed_specs(out)
     return out
 
@@ -317,12 +317,12 @@ GRID_N = (3, 4, 5, 7, 10)
 GRID_ETA = (0.0, 0.01, 0.1, 1.0, 10.0)
 
 
-def grid_fill_specs(k10: GridRunSpec, listed: set[str]) -> list[tuple[str, GridRunSpec]]:
-    """(2026-12-17, sixth session) The issue's sweep, N from 3 to 10 by eta from 0 to 10 at k = 10, filled to
-    3 seeds per cell: the runs of that grid not listed before (`listed`: run names), seed 0 of every cell
+def grid_fill_specs(listed: set[str]) -> list[tuple[str, GridRunSpec]]:
+    """(2026-12-17, sixth session) The issue's sweep, N from 3 to 10 by eta from 0 to 10 at k = 10 (`K10`), filled
+    to 3 seeds per cell: the runs of that grid not listed before (`listed`: run names), seed 0 of every cell
     first, then seeds 1, 2, the smaller ensembles first within each (faster, and the closer to learning)."""
     cells = [(n, eta) for n in GRID_N for eta in GRID_ETA]
-    specs = [replace(k10, num_critics=n, eta=eta, seed=seed) for seed in (0, 1, 2) for n, eta in cells]
+    specs = [replace(K10, num_critics=n, eta=eta, seed=seed) for seed in (0, 1, 2) for n, eta in cells]
     return [("k10-sweep", s) for s in specs if s.run_name not in listed]
 
 
