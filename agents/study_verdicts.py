@@ -79,7 +79,7 @@ def verdict_rows(runs: list[dict]) -> list[dict]:
             "n": len(vs), **{f"_{key}": c for key, c in counts.items()},
             **{key: f"{c}/{len(vs)}" for key, c in counts.items()},
             "_runs": [r["dir"].name for r in rs], "_spec": spec,
-            "setting": label, "k": spec["k"], "seeds": ",".join(str(r["spec"]["seed"]) for r in rs),
+            "setting": label, "seeds": ",".join(str(r["spec"]["seed"]) for r in rs),
             "epochs": "/".join(str(v["epoch"]) for v in vs),
             "per_seed": "; ".join(f"{v['score']:.0f}, {v['q_min']:.0f}..{v['q_max']:.0f}" for v in vs),
             "_key": (spec["k"], _AGENT_ORDER.get(spec["agent"], 9), spec["num_critics"], spec["eta"], label),
