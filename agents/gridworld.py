@@ -147,8 +147,10 @@ def run_gridworld(spec: GridRunSpec, out_dir: str | Path, device: str = "cpu", r
     seed_everything(spec.seed)
     run_dir = Path(out_dir) / spec.run_name
     run_dir.mkdir(parents=True, exist_ok=True)
+    # device and threads are how the run was computed, not what it is (a run resumed with other ones continues):
+    # kept beside the spec, since thread counts can change RAVL's last bits.
     (run_dir / "spec.json").write_text(json.dumps({**asdict(spec), "label": spec.label, "env_id": spec.env_id,
-                                                   "device": device}, indent=1))
+                                                   "device": device, "threads": threads}, indent=1))
     env = make_env(spec)
     params = GridWorldParams(goal=spec.goal)
     agent = SAC(sac_config_for(spec, device, autocast_bf16 or spec.bf16), seed=spec.seed)

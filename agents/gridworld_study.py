@@ -236,7 +236,9 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     # The paper's fix in the paper's setting had 1 seed (parked near mu0 for 110 epochs, alpha rising from
     # epoch 80): its seeds 1, 2 (~35 s per epoch on one core, ~1.5 h each).
     out += [("paper", _paper("oracle", seed)) for seed in (1, 2)]
-    out += [("paper", _paper("ravl"))]  # ~5 h: spans sessions through its checkpoints where runs/ survives
+    # ~5.8 h on one core beside another worker, ~2.5 h alone with --threads 2: spans sessions through its
+    # checkpoints where runs/ survives.
+    out += [("paper", _paper("ravl"))]
     # The k = 5 sweep's boundary (2026-12-17): with eta = 1, N = 3 collapses and N = 5 stays at mu0; without
     # the diversity term N = 5 heads to a corner (mean Q 34) and N = 10 stays: N = 4 (and N = 7, above) locate
     # it. Seed 0 of each eta first, then seeds 1, 2 of each; first run to epoch 30 like the rest of the sweep

@@ -9,7 +9,8 @@ Presets (every number below is a default of the command and printed into the out
          on 2 free cores (two lanes: RAVL | SAC then OraclePatch); proportionally longer on a busy machine.
   paper  the paper's stated setting k = 10 (`eor/GridWorldRollout-v0`), table 6's 50,000 rollouts
          per epoch, width 256, and the k = 5 variant beside it; 3 seeds. Hours on a CPU: measured
-         ~1.3 h per SAC run (150 epochs, one free core); SAC-OraclePatch ~2-3x that, RAVL (N=10) ~4 h.
+         ~1.3 h per SAC run (150 epochs, one free core); SAC-OraclePatch ~2-3x that, RAVL (N=10) ~5.8 h
+         beside another run and ~2.5 h alone with --jobs 1 --threads 2 (60 s per epoch on 2 free cores).
   study  every setting of the study (`agents.gridworld_study`), shared between --jobs workers (and
          between sessions: runs are claimed, checkpointed and resumed); prints the grouped table.
 Runs resume from their checkpoints (`--no-resume` to start over).
@@ -68,8 +69,8 @@ def _cost(spec: GridRunSpec) -> float:
 
 
 def _worker(job):
-    spec, out, device, resume = job
-    return str(run_gridworld(spec, out, device=device, resume=resume, show_progress=True))
+    spec, out, device, resume, threads = job
+    return str(run_gridworld(spec, out, device=device, resume=resume, show_progress=True, threads=threads))
 
 
 def results_table(runs: list[dict]) -> tuple[list[dict], str]:
@@ -239,10 +240,11 @@ def _finished_in(args) -> Path | None:
 def run_study(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    print(f"eor reproduce gridworld --preset study: {args.jobs} worker(s) into {out}/ (see agents/gridworld_study.py)")
+    print(f"eor reproduce gridworld --preset study: {args.jobs} worker(s) of {args.threads} thread(s) into {out}/ "
+          "(see agents/gridworld_study.py)")
     with _pool(args.jobs) as pool:
-        trained = pool.map(_study_worker, [(out, args.device, args.only, _finished_in(args))] * args.jobs,
-                           chunksize=1)
+        trained = pool.map(_study_worker, [(out, args.device, args.only, _finished_in(args), args.threads)]
+                           * args.jobs, chunksize=1)
     print(f"trained {sum(trained)} run(s) in this call\n")
     print(summarize(out))
     return 0
@@ -252,6 +254,9 @@ def reproduce_gridworld(args) -> int:
     from .gridworld_plots import load_runs
 
     out = Path(args.out)
+    if args.jobs < 1 or args.threads < 1:
+        raise SystemExit(f"error: --jobs and --threads take a count >= 1 (got --jobs {args.jobs}, "
+                         f"--threads {args.threads})")
     if args.summarize:
         print(summarize(out))
         return 0
@@ -307,12 +312,12 @@ def reproduce_gridworld(args) -> int:
         return run_study(args)
     specs = build_specs(args)
     print(f"eor reproduce gridworld --preset {args.preset}: {len(specs)} runs into {out}/ with {args.jobs} "
-          f"parallel job(s), one core each")
+          f"parallel job(s) of {args.threads} thread(s) each")
     for s in specs:
         print(f"  {s.run_name}: {s.label}, epochs={s.epochs}, rollouts/epoch={s.num_rollouts}, "
               f"updates/epoch={s.updates_per_epoch}, width={s.hidden}x{s.layers}")
     # Longest runs first, so that with 2 workers the two lanes finish close together.
-    jobs = [(s, out, args.device, not args.no_resume) for s in sorted(specs, key=_cost, reverse=True)]
+    jobs = [(s, out, args.device, not args.no_resume, args.threads) for s in sorted(specs, key=_cost, reverse=True)]
     if args.jobs > 1 and len(jobs) > 1:
         with _pool(min(args.jobs, len(jobs))) as pool:
             dirs = pool.map(_worker, jobs, chunksize=1)

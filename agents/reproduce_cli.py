@@ -21,7 +21,11 @@ def add_parser(subparsers, command: str) -> None:
     p.add_argument("--updates", type=int, default=None, help="updates per epoch")
     p.add_argument("--ravl-critics", type=int, default=None)
     p.add_argument("--ravl-eta", type=float, default=None)
-    p.add_argument("--jobs", type=int, default=2, help="runs in parallel (one core each)")
+    p.add_argument("--jobs", type=int, default=2, help="runs in parallel (one process each)")
+    p.add_argument("--threads", type=int, default=1,
+                   help="torch threads per run (default 1: one core each); --jobs 1 --threads 2 puts one long run "
+                        "on two cores (RAVL at --preset paper's width 256: ~60 s per epoch on 2 free cores). "
+                        "Reproducible at a given count; RAVL's numbers differ in the last bits between counts")
     p.add_argument("--device", default="cpu")
     p.add_argument("--manual-grad", action="store_true",
                    help="hand-derived critic and actor gradients (SACConfig(manual_critic_grad=True)): the same "

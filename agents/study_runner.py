@@ -28,17 +28,18 @@ def select(specs: list[tuple[str, GridRunSpec]], only: Sequence[str] = ()) -> li
 
 
 def run_worker(out: str | Path, device: str = "cpu", only: Sequence[str] = (),
-               finished_in: str | Path | None = None) -> int:
+               finished_in: str | Path | None = None, threads: int = 1) -> int:
     """Train claimed study runs (those matching `only`, see `select`) until none is left; returns how many
     this worker trained. Runs finished in the archive `finished_in` (an `--archive` copy such as
-    results/gridworld) count as finished: a machine whose runs/ was lost does not train them again."""
+    results/gridworld) count as finished: a machine whose runs/ was lost does not train them again. Each run
+    uses `threads` torch threads."""
     out = Path(out)
     specs = [s for _, s in select(study_specs(), only)  # the seed-0 main-k5 runs are the demo's (`make demo`)
              if not is_archived(finished_in, s)]
     done = 0
     while (spec := claim_next(out, specs)) is not None:
         try:
-            run_gridworld(spec, out, device=device, show_progress=True)
+            run_gridworld(spec, out, device=device, show_progress=True, threads=threads)
             done += 1
         finally:
             release(out, spec)

@@ -182,6 +182,25 @@ def test_runs_finished_in_the_archive_are_neither_pending_nor_trained_again(tmp_
     assert build_parser(argv).parse_args(argv).finished_in == "results/gridworld"  # the repository's archive
 
 
+def test_workers_and_runs_take_the_thread_count_given(tmp_path, monkeypatch):
+    """`--threads T`: each run a study worker trains gets T torch threads; a count below 1 is refused."""
+    seen = []
+    def train(spec, out, **kwargs):
+        seen.append(kwargs["threads"])
+        (out / spec.run_name / "history.pt").write_bytes(b"x")
+        (out / spec.run_name / "metrics.csv").write_text("epoch\n" + "\n".join(map(str, range(1, spec.epochs + 1))))
+
+    monkeypatch.setattr(study_runner, "run_gridworld", train)
+    first = study_specs()[0][1].run_name
+    assert study_runner.run_worker(tmp_path, only=[first], threads=2) == 1 and seen == [2]
+    for bad in (["--threads", "0"], ["--jobs", "0"]):
+        argv = ["reproduce", "gridworld", "--preset", "study", "--out", str(tmp_path / "x"), *bad]
+        args = build_parser(argv).parse_args(argv)
+        with pytest.raises(SystemExit, match="--jobs and --threads take a count >= 1"):
+            args.func(args)
+    assert not (tmp_path / "x").exists()
+
+
 def test_pending_into_a_closed_pipe_exits_quietly(tmp_path):
     """`eor reproduce gridworld --pending | head`: the reader is gone before the report is written."""
     read, write = os.pipe()

@@ -4,6 +4,7 @@ reproducibility, and save-stop-resume equality."""
 from __future__ import annotations
 
 import csv
+import json
 
 import gymnasium as gym
 import numpy as np
@@ -145,3 +146,20 @@ def test_a_run_ships_its_final_policy_apart_from_the_checkpoint(tmp_path):
     from_policy, from_checkpoint = as_policy(run / "policy.pt"), as_policy(run / "checkpoint.pt")
     np.testing.assert_array_equal(from_policy(obs), from_checkpoint(obs))
     assert (run / "policy.pt").stat().st_size < (run / "checkpoint.pt").stat().st_size / 10
+
+
+def test_a_run_records_its_thread_count_and_repeats_at_it(tmp_path):
+    """`eor reproduce gridworld --threads 2`: spec.json says how the run was computed, and the same count
+    gives the same metrics (between counts RAVL's last bits may differ, so no claim is made there)."""
+    import torch
+
+    spec, before = GridRunSpec(agent="ravl", num_critics=3, eta=1.0, epochs=1, **TINY), torch.get_num_threads()
+    try:
+        a = run_gridworld(spec, tmp_path / "a", resume=False, threads=2)
+        b = run_gridworld(spec, tmp_path / "b", resume=False, threads=2)
+    finally:
+        torch.set_num_threads(before)  # the process's count, for the tests after this one
+    assert _rows(a / "metrics.csv") == _rows(b / "metrics.csv")
+    stored = json.loads((a / "spec.json").read_text())
+    assert (stored["threads"], stored["device"]) == (2, "cpu")
+    assert GridRunSpec.from_json(stored) == spec
