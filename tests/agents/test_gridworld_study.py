@@ -219,7 +219,8 @@ def test_kill_of_a_study_worker_ends_the_children_training_its_runs(tmp_path):
     """`kill PID` of `eor reproduce gridworld --preset study --jobs 2` must not leave its pool's processes
     training: a later worker would take their claims over and two processes would write one run."""
     proc = subprocess.Popen([sys.executable, "-m", "eor_envs.cli", "reproduce", "gridworld", "--preset", "study",
-                             "--jobs", "2", "--only", "k10-sweep", "--out", str(tmp_path)],
+                             "--jobs", "2", "--only", "k10-sweep", "--out", str(tmp_path),
+                             "--finished-in", "none"],  # runs the archive holds would be skipped
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while len(claims := list(tmp_path.glob("*/claim"))) < 2:
