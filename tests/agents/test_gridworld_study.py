@@ -155,6 +155,12 @@ def _write_run(run_dir, epochs: int, finished: bool = True):
         (run_dir / "history.pt").write_bytes(b"x")
 
 
+def _finish(spec, out):
+    """A finished run's files, as run_gridworld leaves them (for a fake trainer)."""
+    (out / spec.run_name / "history.pt").write_bytes(b"x")
+    (out / spec.run_name / "metrics.csv").write_text("epoch\n" + "\n".join(map(str, range(1, spec.epochs + 1))))
+
+
 def test_runs_finished_in_the_archive_are_neither_pending_nor_trained_again(tmp_path, monkeypatch):
     """A machine whose runs/ was lost: the runs archived in results/gridworld count as finished; one the
     archive holds only part of is listed (it starts over: an archive keeps no checkpoint)."""
@@ -170,10 +176,9 @@ def test_runs_finished_in_the_archive_are_neither_pending_nor_trained_again(tmp_
     assert len(pending_report(out, ["alpha"]).splitlines()) == len(alpha) + 1  # no archive: all listed
 
     trained = []
-    def train(spec, out, **kwargs):  # a finished run's files, as run_gridworld leaves them
+    def train(spec, out, **kwargs):
         trained.append(spec)
-        (out / spec.run_name / "history.pt").write_bytes(b"x")
-        (out / spec.run_name / "metrics.csv").write_text("epoch\n" + "\n".join(map(str, range(1, spec.epochs + 1))))
+        _finish(spec, out)
 
     monkeypatch.setattr(study_runner, "run_gridworld", train)
     assert study_runner.run_worker(out, only=["alpha"], finished_in=archive) == len(alpha) - 1
@@ -187,8 +192,7 @@ def test_workers_and_runs_take_the_thread_count_given(tmp_path, monkeypatch):
     seen = []
     def train(spec, out, **kwargs):
         seen.append(kwargs["threads"])
-        (out / spec.run_name / "history.pt").write_bytes(b"x")
-        (out / spec.run_name / "metrics.csv").write_text("epoch\n" + "\n".join(map(str, range(1, spec.epochs + 1))))
+        _finish(spec, out)
 
     monkeypatch.setattr(study_runner, "run_gridworld", train)
     first = study_specs()[0][1].run_name
