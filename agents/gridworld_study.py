@@ -52,7 +52,9 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               then seeds 6-19 of N = 3 with eta = 0.01 and eta = 0, alternating; then (`grid_fill_specs`)
               every cell of N in {3, 4, 5, 7, 10} x eta in {0, 0.01, 0.1, 1, 10} not yet listed, to 3 seeds.
   (last)      seeds 1, 2 of every goal-2,4, factors and entropy setting run with seed 0 alone (`more_seed_specs`).
-              (eta = 0.01 at N = 3 (3 seeds) and 4 at k = 5 are in ravl-sweep.)
+              (eta = 0.01 at N = 3 (3 seeds) and 4 at k = 5 are in ravl-sweep.) Then (`three_seed_specs`) the
+              missing seeds 0-2 of every ravl-sweep, alpha, retain and k10-sweep setting, seed 1 of each first.
+              So every setting of the study has 3 seeds except the paper group's RAVL (~2.5 h per seed).
 """
 
 from __future__ import annotations
@@ -158,7 +160,14 @@ def alpha_followup_specs(alpha: float = 0.1) -> list[tuple[str, GridRunSpec]]:
 
 
 def study_specs() -> list[tuple[str, GridRunSpec]]:
-    """(group, spec) in run order: the first seed of every group before the later seeds."""
+    """(group, spec) in run order: the settings as they were planned, then the seeds that give each 3."""
+    out = planned_specs()
+    out += more_seed_specs(out)
+    return out + three_seed_specs(out)
+
+
+def planned_specs() -> list[tuple[str, GridRunSpec]]:
+    """(group, spec) of the settings in the order they were added, each with the seeds it was planned with."""
     out: list[tuple[str, GridRunSpec]] = []
     sweep = [("ravl-sweep", replace(_RAVL, num_critics=n, eta=eta, epochs=30))
              for n, eta in ((10, 1.0), (3, 0.0), (10, 0.0), (3, 10.0), (10, 10.0))]
@@ -296,7 +305,6 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     out += [("k10-sweep", replace(k10, num_critics=3, eta=eta, seed=seed))
             for seed in range(6, 20) for eta in (0.01, 0.0)]
     out += grid_fill_specs({s.run_name for _, s in out})
-    out += more_seed_specs(out)
     return out
 
 
@@ -313,6 +321,31 @@ def more_seed_specs(listed: list[tuple[str, GridRunSpec]]) -> list[tuple[str, Gr
     out = [(g, s) for g, s in out if s.run_name not in names]
     cost = {"factors": 0, "goal-2,4": 1, "entropy": 2}
     return sorted(out, key=lambda gs: (cost[gs[0]], gs[1].seed))
+
+
+THREE_SEEDS = ("ravl-sweep", "alpha", "retain", "k10-sweep")  # cheapest first: k = 5, 30-50 epochs
+
+
+def three_seed_specs(listed: list[tuple[str, GridRunSpec]]) -> list[tuple[str, GridRunSpec]]:
+    """(2026-12-18, tenth session) The issue asks for 3 seeds of every setting tried; 41 settings of the alpha,
+    retain, ravl-sweep and k10-sweep groups had one (or two): the seeds of 0-2 they lack, ~80 runs of 3-10 min each
+    at width 64 on one core. Seed 1 of every setting before any seed 2, so a partial pass leaves 2 seeds
+    everywhere; within a seed, groups in `THREE_SEEDS` order. A setting is a spec with its seed set to 0; a run
+    whose name is already listed (e.g. a seed continued to more epochs in another setting) is not added again."""
+    settings: dict[GridRunSpec, str] = {}
+    for group, spec in listed:
+        if group in THREE_SEEDS:
+            settings.setdefault(replace(spec, seed=0), group)
+    ordered = sorted(settings.items(), key=lambda sg: THREE_SEEDS.index(sg[1]))
+    names = {s.run_name for _, s in listed}
+    out = []
+    for seed in (1, 2, 0):
+        for spec, group in ordered:
+            run = replace(spec, seed=seed)
+            if run.run_name not in names:
+                names.add(run.run_name)
+                out.append((group, run))
+    return out
 
 
 GRID_N = (3, 4, 5, 7, 10)

@@ -39,16 +39,30 @@ def test_every_study_run_has_its_own_directory_and_group():
     assert group_of("something_else") == "other"
 
 
-def test_the_k10_sweep_grid_and_the_factor_settings_have_3_seeds_each():
-    from agents.gridworld_study import GRID_ETA, GRID_N, K10, MORE_SEEDS
+def test_every_study_setting_but_the_paper_ravl_has_3_seeds():
+    from agents.gridworld_study import GRID_ETA, GRID_N, K10
 
-    names = {s.run_name for _, s in study_specs()}
+    specs = study_specs()
+    names = {s.run_name for _, s in specs} | {s.run_name for s in MAIN}  # the demo's seed-0 runs
     for n in GRID_N:
         for eta in GRID_ETA:
             assert {replace(K10, num_critics=n, eta=eta, seed=seed).run_name for seed in (0, 1, 2)} <= names
-    for group, spec in study_specs():
-        if group in MORE_SEEDS:
-            assert {replace(spec, seed=seed).run_name for seed in (0, 1, 2)} <= names, spec.run_name
+    short = {replace(spec, seed=0).run_name for group, spec in specs
+             if not {replace(spec, seed=seed).run_name for seed in (0, 1, 2)} <= names}
+    assert short == {"ravl_k10_N10_eta1_w256_r50000_G1000_s0"}  # --preset paper's RAVL: ~2.5 h per seed
+
+
+def test_the_added_seeds_come_last_seed_1_of_every_setting_first():
+    from agents.gridworld_study import THREE_SEEDS, more_seed_specs, planned_specs, three_seed_specs
+
+    base = planned_specs()
+    base += more_seed_specs(base)
+    added = three_seed_specs(base)
+    assert added and study_specs() == base + added
+    seeds = [s.seed for _, s in added]
+    assert seeds == sorted(seeds, key=(1, 2, 0).index)
+    assert {g for g, _ in added} <= set(THREE_SEEDS)
+    assert three_seed_specs(base + added) == []  # nothing left to add once they are listed
 
 
 def test_the_paper_group_runs_are_runs_of_preset_paper():
