@@ -34,7 +34,7 @@ PRESETS: dict[str, dict] = {
     # ensemble variance marking the edge-of-reach states (figure 3), then collapses (3 of 3 seeds).
     # The sweep's tuned 2-D weight, eta = 0.01 (it learns at k = 10 in some seeds), does not fix k = 5 either:
     # 2 of 3 seeds never leave mu0 (no edge-of-reach state, an empty figure 3), the third heads for a corner
-    # overestimating by ~41 at epoch 40. docs/agents.md.
+    # overestimating by ~41 at epoch 40. docs/gridworld_study.md.
     "demo": {"ks": (5,), "seeds": 1, "epochs": 40, "hidden": 64, "num_rollouts": 50_000, "updates": 1000,
              "ravl": (3, 1.0)},
     "paper": {"ks": (10, 5), "seeds": 3, "epochs": 150, "hidden": 256, "num_rollouts": 50_000, "updates": 1000,
