@@ -54,7 +54,7 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
   (last)      seeds 1, 2 of every goal-2,4, factors and entropy setting run with seed 0 alone (`more_seed_specs`).
               (eta = 0.01 at N = 3 (3 seeds) and 4 at k = 5 are in ravl-sweep.) Then (`three_seed_specs`) the
               missing seeds 0-2 of every ravl-sweep, alpha, retain and k10-sweep setting, seed 1 of each first.
-              So every setting of the study has 3 seeds except the paper group's RAVL (~2.5 h per seed).
+              Last, the paper group's RAVL at k = 10, seeds 1, 2 (~2.5 h each): every setting has 3 seeds.
 """
 
 from __future__ import annotations
@@ -163,7 +163,10 @@ def study_specs() -> list[tuple[str, GridRunSpec]]:
     """(group, spec) in run order: the settings as they were planned, then the seeds that give each 3."""
     out = planned_specs()
     out += more_seed_specs(out)
-    return out + three_seed_specs(out)
+    out += three_seed_specs(out)
+    # `--preset paper`'s RAVL at k = 10 stayed at mu0 for 150 epochs in seed 0 (2026-12-18): its seeds 1, 2, last
+    # (~2.5 h each alone on 2 cores: `--jobs 1 --threads 2 --only 'ravl_k10_N10_eta1_w256_*'`).
+    return out + [("paper", _paper("ravl", seed)) for seed in (1, 2)]
 
 
 def planned_specs() -> list[tuple[str, GridRunSpec]]:

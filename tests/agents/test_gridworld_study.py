@@ -39,7 +39,7 @@ def test_every_study_run_has_its_own_directory_and_group():
     assert group_of("something_else") == "other"
 
 
-def test_every_study_setting_but_the_paper_ravl_has_3_seeds():
+def test_every_study_setting_has_3_seeds():
     from agents.gridworld_study import GRID_ETA, GRID_N, K10
 
     specs = study_specs()
@@ -49,7 +49,7 @@ def test_every_study_setting_but_the_paper_ravl_has_3_seeds():
             assert {replace(K10, num_critics=n, eta=eta, seed=seed).run_name for seed in (0, 1, 2)} <= names
     short = {replace(spec, seed=0).run_name for group, spec in specs
              if not {replace(spec, seed=seed).run_name for seed in (0, 1, 2)} <= names}
-    assert short == {"ravl_k10_N10_eta1_w256_r50000_G1000_s0"}  # --preset paper's RAVL: ~2.5 h per seed
+    assert not short, short
 
 
 def test_the_added_seeds_come_last_seed_1_of_every_setting_first():
@@ -58,7 +58,7 @@ def test_the_added_seeds_come_last_seed_1_of_every_setting_first():
     base = planned_specs()
     base += more_seed_specs(base)
     added = three_seed_specs(base)
-    assert added and study_specs() == base + added
+    assert added and study_specs()[:len(base) + len(added)] == base + added
     seeds = [s.seed for _, s in added]
     assert seeds == sorted(seeds, key=(1, 2, 0).index)
     assert {g for g, _ in added} <= set(THREE_SEEDS)
