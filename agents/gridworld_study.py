@@ -51,8 +51,8 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               and N = 6, 8, 9 (seed 0); seeds 3-5 of N = 3 (then of N = 4) with eta = 0.01 and with eta = 0;
               then seeds 6-19 of N = 3 with eta = 0.01 and eta = 0, alternating; then (`grid_fill_specs`)
               every cell of N in {3, 4, 5, 7, 10} x eta in {0, 0.01, 0.1, 1, 10} not yet listed, to 3 seeds.
-  (last)      seeds 1, 2 of every goal-2,4, factors and entropy setting run with seed 0 alone (`more_seed_specs`).
-              (eta = 0.01 at N = 3 (3 seeds) and 4 at k = 5 are in ravl-sweep.) Then (`three_seed_specs`) the
+  (last)      seeds 1, 2 of every goal-2,4, factors and entropy setting run with seed 0 alone (`seed_fill_specs`).
+              (eta = 0.01 at N = 3 (3 seeds) and 4 at k = 5 are in ravl-sweep.) Then (`seed_fill_specs`) the
               missing seeds 0-2 of every ravl-sweep, alpha, retain and k10-sweep setting, seed 1 of each first.
               Last, the paper group's RAVL at k = 10, seeds 1, 2 (~2.5 h each): every setting has 3 seeds.
 """
@@ -162,8 +162,8 @@ def alpha_followup_specs(alpha: float = 0.1) -> list[tuple[str, GridRunSpec]]:
 def study_specs() -> list[tuple[str, GridRunSpec]]:
     """(group, spec) in run order: the settings as they were planned, then the seeds that give each 3."""
     out = planned_specs()
-    out += more_seed_specs(out)
-    out += three_seed_specs(out)
+    out += seed_fill_specs(out, MORE_SEEDS, seed_major=False)
+    out += seed_fill_specs(out, THREE_SEEDS)
     # `--preset paper`'s RAVL at k = 10 stayed at mu0 for 150 epochs in seed 0 (2026-12-18): its seeds 1, 2, last
     # (~2.5 h each alone on 2 cores: `--jobs 1 --threads 2 --only 'ravl_k10_N10_eta1_w256_*'`).
     return out + [("paper", _paper("ravl", seed)) for seed in (1, 2)]
@@ -311,39 +311,31 @@ def planned_specs() -> list[tuple[str, GridRunSpec]]:
     return out
 
 
-MORE_SEEDS = ("goal-2,4", "factors", "entropy")
+# Groups whose settings get the seeds of 0-2 they lack, cheapest first. MORE_SEEDS (2026-12-17, sixth session): the
+# question-(b) settings run with seed 0 alone (goal position, rollouts and updates per epoch, bf16, target entropy),
+# group by group. THREE_SEEDS (2026-12-18, tenth session): 41 settings of these groups had one or two seeds.
+MORE_SEEDS = ("factors", "goal-2,4", "entropy")
+THREE_SEEDS = ("ravl-sweep", "alpha", "retain", "k10-sweep")  # k = 5 and 30-50 epochs first
 
 
-def more_seed_specs(listed: list[tuple[str, GridRunSpec]]) -> list[tuple[str, GridRunSpec]]:
-    """(2026-12-17, sixth session) The question-(b) settings run with seed 0 alone (goal position, rollouts and
-    updates per epoch, bf16, target entropy): seeds 1, 2 of each, so every factor has 3 seeds. The factors
-    group's k = 5 SAC runs first (the cheapest), then goal-2,4, then entropy; seed 1 of each before seed 2."""
-    seed0 = [(g, s) for g, s in listed if g in MORE_SEEDS and s.seed == 0]
-    names = {s.run_name for _, s in listed}
-    out = [(g, replace(s, seed=seed)) for seed in (1, 2) for g, s in seed0]
-    out = [(g, s) for g, s in out if s.run_name not in names]
-    cost = {"factors": 0, "goal-2,4": 1, "entropy": 2}
-    return sorted(out, key=lambda gs: (cost[gs[0]], gs[1].seed))
-
-
-THREE_SEEDS = ("ravl-sweep", "alpha", "retain", "k10-sweep")  # cheapest first: k = 5, 30-50 epochs
-
-
-def three_seed_specs(listed: list[tuple[str, GridRunSpec]]) -> list[tuple[str, GridRunSpec]]:
-    """(2026-12-18, tenth session) The issue asks for 3 seeds of every setting tried; 41 settings of the alpha,
-    retain, ravl-sweep and k10-sweep groups had one (or two): the seeds of 0-2 they lack, ~80 runs of 3-10 min each
-    at width 64 on one core. Seed 1 of every setting before any seed 2, so a partial pass leaves 2 seeds
-    everywhere; within a seed, groups in `THREE_SEEDS` order. A setting is a spec with its seed set to 0; a run
-    whose name is already listed (e.g. a seed continued to more epochs in another setting) is not added again."""
+def seed_fill_specs(listed: list[tuple[str, GridRunSpec]], groups: tuple[str, ...],
+                    seed_major: bool = True) -> list[tuple[str, GridRunSpec]]:
+    """The issue asks for 3 seeds of every setting tried: the runs of seeds 0-2 that the settings of `groups` in
+    `listed` lack, seed 1 before seed 2. seed_major: seed 1 of every setting before any seed 2 (a partial pass
+    leaves 2 seeds everywhere), groups in `groups` order within a seed; otherwise group by group. A setting is a
+    spec with its seed set to 0; a run whose name is already listed (e.g. a seed continued to more epochs in
+    another setting) is not added again."""
     settings: dict[GridRunSpec, str] = {}
     for group, spec in listed:
-        if group in THREE_SEEDS:
+        if group in groups:
             settings.setdefault(replace(spec, seed=0), group)
-    ordered = sorted(settings.items(), key=lambda sg: THREE_SEEDS.index(sg[1]))
     names = {s.run_name for _, s in listed}
+    order = [(seed, group) for seed in (1, 2, 0) for group in groups]
+    if not seed_major:
+        order = [(seed, group) for group in groups for seed in (1, 2, 0)]
     out = []
-    for seed in (1, 2, 0):
-        for spec, group in ordered:
+    for seed, group in order:
+        for spec in (spec for spec, g in settings.items() if g == group):
             run = replace(spec, seed=seed)
             if run.run_name not in names:
                 names.add(run.run_name)

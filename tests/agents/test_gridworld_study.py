@@ -53,16 +53,27 @@ def test_every_study_setting_has_3_seeds():
 
 
 def test_the_added_seeds_come_last_seed_1_of_every_setting_first():
-    from agents.gridworld_study import THREE_SEEDS, more_seed_specs, planned_specs, three_seed_specs
+    from agents.gridworld_study import MORE_SEEDS, THREE_SEEDS, planned_specs, seed_fill_specs
 
     base = planned_specs()
-    base += more_seed_specs(base)
-    added = three_seed_specs(base)
+    base += seed_fill_specs(base, MORE_SEEDS, seed_major=False)
+    added = seed_fill_specs(base, THREE_SEEDS)
     assert added and study_specs()[:len(base) + len(added)] == base + added
     seeds = [s.seed for _, s in added]
     assert seeds == sorted(seeds, key=(1, 2, 0).index)
     assert {g for g, _ in added} <= set(THREE_SEEDS)
-    assert three_seed_specs(base + added) == []  # nothing left to add once they are listed
+    assert seed_fill_specs(base + added, THREE_SEEDS) == []  # nothing left to add once they are listed
+
+
+def test_group_major_seed_fill_goes_group_by_group_seed_1_first():
+    from agents.gridworld_study import MORE_SEEDS, planned_specs, seed_fill_specs
+
+    base = planned_specs()
+    added = seed_fill_specs(base, MORE_SEEDS, seed_major=False)
+    assert added and {s.seed for _, s in added} == {1, 2}
+    keys = [(MORE_SEEDS.index(g), s.seed) for g, s in added]
+    assert keys == sorted(keys)
+    assert seed_fill_specs(base + added, MORE_SEEDS, seed_major=False) == []
 
 
 def test_the_paper_group_runs_are_runs_of_preset_paper():
