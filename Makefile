@@ -4,7 +4,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.eor-installed
 
-.PHONY: demo test bench lint clean device-wheels
+.PHONY: demo test bench lint study-docs clean device-wheels
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -29,6 +29,10 @@ bench: $(STAMP)
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
+
+# Refill docs/gridworld_study.md's generated tables from the archive after `--archive results/gridworld`.
+study-docs: $(STAMP)
+	$(PY) -m agents.study_docs docs/gridworld_study.md
 
 clean:
 	rm -rf $(VENV) .pytest_cache .benchmarks

@@ -1,0 +1,137 @@
+"""Tables in the study docs that are printed from the archive, kept current by one command.
+
+docs/gridworld_study.md holds tables that `eor reproduce gridworld --summarize / --verdicts / --grid` print from
+the archived runs (`results/gridworld/`). Pasting them by hand let them drift from the archive; a block
+
+    <!-- generated: --verdicts -->
+    | setting | seeds | ... |
+    <!-- end generated -->
+
+names what fills it instead, and `python -m agents.study_docs docs/gridworld_study.md` rewrites every block from
+the archive (atomically: the doc is written to a temp file, then renamed), `--check` lists the stale ones and
+exits 1 (a test runs it, so an archive change without its doc change fails CI). Sources:
+
+- `--verdicts`: `eor reproduce gridworld --verdicts` (agents.study_verdicts.verdict_table);
+- `--verdicts --grid`: the k = 10 sweep as N x eta matrices (grid_tables);
+- `--verdicts --compare A B`: two settings side by side (compare_table; A, B shell patterns, quoted as in a shell);
+- `--summarize GROUP`: that study group's table of `--summarize` (agents.reproduce.summarize).
+
+Everything outside the blocks is left as it is: the hand-written rows of runs made before the archive existed
+stay beside the generated ones.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shlex
+import tempfile
+from pathlib import Path
+
+ARCHIVE = Path("results/gridworld")
+_OPEN = re.compile(r"^<!-- generated: (?P<source>.*?) -->$")
+_CLOSE = "<!-- end generated -->"
+
+
+def blocks(text: str) -> list[tuple[str, int, int]]:
+    """(source, first body line, end marker line) of every generated block, line indices into text's lines;
+    a ValueError names the line of a block left open, a stray end marker, or a nested block."""
+    out, lines, start = [], text.split("\n"), None
+    for i, line in enumerate(lines):
+        if _OPEN.match(line):
+            if start is not None:
+                raise ValueError(f"line {i + 1}: a generated block opens inside the one opened at line {start[1]}")
+            start = (_OPEN.match(line)["source"], i + 1)
+        elif line == _CLOSE:
+            if start is None:
+                raise ValueError(f"line {i + 1}: '{_CLOSE}' without a '<!-- generated: ... -->' before it")
+            out.append((start[0], start[1], i))
+            start = None
+    if start is not None:
+        raise ValueError(f"line {start[1]}: generated block '{start[0]}' is never closed with '{_CLOSE}'")
+    return out
+
+
+def render(source: str, archive: Path, memo: dict | None = None) -> str:
+    """The text that fills a block with this source, from the runs under `archive`; `memo` keeps the
+    `--summarize` output (~8 s over the archive) for the other blocks of one refresh."""
+    from .reproduce import summarize
+    from .study_verdicts import compare_table, grid_tables, verdict_table
+
+    words = shlex.split(source)
+    if words == ["--verdicts"]:
+        return verdict_table(archive)
+    if words == ["--verdicts", "--grid"]:
+        return grid_tables(archive)
+    if len(words) == 4 and words[:2] == ["--verdicts", "--compare"]:
+        return compare_table(archive, words[2], words[3])
+    if len(words) == 2 and words[0] == "--summarize":
+        memo = {} if memo is None else memo
+        if "summary" not in memo:
+            memo["summary"] = summarize(archive)
+        sections = dict(_sections(memo["summary"]))
+        if words[1] not in sections:
+            raise ValueError(f"--summarize has no group {words[1]!r} under {archive} (groups: {', '.join(sections)})")
+        return sections[words[1]]
+    raise ValueError(f"unknown generated-block source {source!r}: one of '--verdicts', '--verdicts --grid', "
+                     "'--verdicts --compare A B', '--summarize GROUP'")
+
+
+def _sections(summary: str) -> list[tuple[str, str]]:
+    """(group, table) of `summarize`'s '#### group' sections."""
+    parts = re.split(r"^#### (.+)$", summary, flags=re.M)[1:]
+    return [(g.strip(), body.strip()) for g, body in zip(parts[::2], parts[1::2], strict=True)]
+
+
+def refreshed(text: str, archive: Path) -> tuple[str, list[str]]:
+    """text with every block refilled from `archive`, and the sources of the blocks whose text changed."""
+    lines, stale, done, memo = text.split("\n"), [], 0, {}
+    out: list[str] = []
+    for source, first, end in blocks(text):
+        body = render(source, archive, memo).strip("\n").split("\n")
+        if lines[first:end] != body:
+            stale.append(source)
+        out += lines[done:first] + body
+        done = end
+    return "\n".join(out + lines[done:]), stale
+
+
+def refresh(doc: Path, archive: Path = ARCHIVE, check: bool = False) -> list[str]:
+    """Refill doc's blocks (unless check) and return the sources of those that were stale."""
+    text = doc.read_text()
+    new, stale = refreshed(text, archive)
+    if stale and not check:
+        fd, tmp = tempfile.mkstemp(dir=doc.parent, prefix=f".{doc.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w") as f:
+                f.write(new)
+            os.replace(tmp, doc)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+    return stale
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m agents.study_docs", description=__doc__.split("\n")[0])
+    parser.add_argument("docs", nargs="+", type=Path, help="markdown files with generated blocks")
+    parser.add_argument("--archive", type=Path, default=ARCHIVE, help="the runs the tables come from")
+    parser.add_argument("--check", action="store_true", help="only list stale blocks; exit 1 if any")
+    args = parser.parse_args(argv)
+    if not args.archive.is_dir():
+        parser.error(f"no archive directory {args.archive}")
+    stale_any = False
+    for doc in args.docs:
+        try:
+            stale = refresh(doc, args.archive, check=args.check)
+        except (OSError, ValueError) as e:
+            parser.error(f"{doc}: {e}")
+        stale_any |= bool(stale)
+        verb = "stale" if args.check else "refreshed"
+        print(f"{doc}: {len(stale)} block(s) {verb}" + "".join(f"\n  {s}" for s in stale))
+    return 1 if args.check and stale_any else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

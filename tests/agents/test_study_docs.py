@@ -1,0 +1,87 @@
+"""Generated tables in the study docs: refilled from the archive, everything else kept, bad blocks named,
+and the study page's own tables current with results/gridworld."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from agents.study_docs import blocks, main, refresh, refreshed, render
+from agents.study_verdicts import verdict_table
+
+REPO = Path(__file__).resolve().parents[2]
+ARCHIVE = REPO / "results" / "gridworld"
+RUNS = ("sac_k5_N2_eta0_w64_r50000_G1000_s1", "oracle_k10_N2_eta0_w64_r50000_G1000_s0")
+
+
+@pytest.fixture
+def small_archive(tmp_path: Path) -> Path:
+    """Two archived runs, linked into a temp archive (the verdicts over them take well under a second)."""
+    root = tmp_path / "archive"
+    root.mkdir()
+    for name in RUNS:
+        assert (ARCHIVE / name).is_dir(), f"archived run {name} missing"
+        (root / name).symlink_to(ARCHIVE / name)
+    return root
+
+
+def _doc(body: str) -> str:
+    return f"# Title\n\nprose before\n\n<!-- generated: --verdicts -->\n{body}\n<!-- end generated -->\n\nprose after\n"
+
+
+def test_a_block_is_refilled_from_the_archive_and_the_prose_around_it_kept(small_archive, tmp_path):
+    doc = tmp_path / "doc.md"
+    doc.write_text(_doc("| an old table |"))
+    assert refresh(doc, small_archive) == ["--verdicts"]
+    text = doc.read_text()
+    assert text == _doc(verdict_table(small_archive).strip("\n"))
+    assert "| an old table |" not in text and "SAC [k=5]" in text and "SAC-OraclePatch [k=10]" in text
+    assert refresh(doc, small_archive) == []  # now current: nothing to do
+    assert [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp")] == []
+
+
+def test_check_reports_stale_blocks_and_leaves_the_file_alone(small_archive, tmp_path, capsys):
+    doc = tmp_path / "doc.md"
+    doc.write_text(_doc("| an old table |"))
+    assert main([str(doc), "--archive", str(small_archive), "--check"]) == 1
+    assert "1 block(s) stale" in capsys.readouterr().out
+    assert doc.read_text() == _doc("| an old table |")
+    assert main([str(doc), "--archive", str(small_archive)]) == 0
+    assert main([str(doc), "--archive", str(small_archive), "--check"]) == 0
+
+
+def test_summarize_blocks_take_one_group_of_the_summary(small_archive):
+    text = render("--summarize main-k5", small_archive)
+    assert text.startswith("| agent |") and "SAC [k=5]" in text and "[k=10]" not in text
+    with pytest.raises(ValueError, match="no group 'nonesuch'"):
+        render("--summarize nonesuch", small_archive)
+
+
+@pytest.mark.parametrize("text, problem", [
+    ("<!-- generated: --verdicts -->\n| t |\n", "line 1: generated block '--verdicts' is never closed"),
+    ("| t |\n<!-- end generated -->\n", "line 2: '<!-- end generated -->' without"),
+    ("<!-- generated: --verdicts -->\n<!-- generated: --verdicts --grid -->\n<!-- end generated -->\n",
+     "line 2: a generated block opens inside the one opened at line 1"),
+])
+def test_malformed_blocks_are_named_by_line(text, problem):
+    with pytest.raises(ValueError, match=problem):
+        blocks(text)
+
+
+def test_an_unknown_source_is_refused_naming_the_known_ones(small_archive):
+    with pytest.raises(ValueError, match="unknown generated-block source '--plot'.*'--summarize GROUP'"):
+        refreshed("<!-- generated: --plot -->\n<!-- end generated -->", small_archive)
+
+
+def test_the_cli_names_a_missing_archive(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main([str(tmp_path / "doc.md"), "--archive", str(tmp_path / "nowhere")])
+    assert "no archive directory" in capsys.readouterr().err
+
+
+def test_the_study_page_tables_match_the_archive():
+    """Archiving runs without refreshing the page (`make study-docs`) fails here, naming the stale tables."""
+    doc = REPO / "docs" / "gridworld_study.md"
+    assert len(blocks(doc.read_text())) >= 3
+    assert refresh(doc, ARCHIVE, check=True) == [], "run `make study-docs` after archiving runs"
