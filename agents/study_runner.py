@@ -4,7 +4,10 @@ off one run), `pending_report` lists what a worker would still train (`eor repro
 
 from __future__ import annotations
 
+import csv
 import fnmatch
+import json
+import statistics
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -52,7 +55,7 @@ def pending_report(out: str | Path, only: Sequence[str] = (), finished_in: str |
     starting workers is about to spend its cores on (`--pending`). A run the archive holds only part of is
     listed with the archive's epochs: an archive keeps no checkpoint, so the run starts over."""
     out, specs = Path(out), select(study_specs(), only)
-    rows, archived = [], 0
+    rows, archived, left = [], 0, {}
     for group, spec in specs:
         run_dir = out / spec.run_name
         if is_finished(run_dir, spec):
@@ -67,8 +70,49 @@ def pending_report(out: str | Path, only: Sequence[str] = (), finished_in: str |
         note = f"  (archived: {part} epochs, no checkpoint)" if part > done else ""
         rows.append(f"{len(rows) + 1:>3}  {group:<11} {done:>3}/{spec.epochs:<3} {state:<8} "
                     f"{spec.run_name}{note}")
+        left[spec] = spec.epochs - done
     total = len(specs)
     where = f"{out}/" + (f" or archived in {finished_in}/" if finished_in is not None else "")
     head = f"{len(rows)} of {total} study runs not finished under {where} (claim order; epochs done/total):"
     tail = [f"({archived} finished in the archive {finished_in}/ are not listed)"] if archived else []
+    tail += [estimate_line(left, finished_in)] if finished_in is not None and left else []
     return "\n".join([head, *rows, *tail]) if rows else f"all {total} study runs under {where} are finished"
+
+
+def _cost_keys(spec: GridRunSpec) -> tuple[tuple, tuple]:
+    """What sets a run's seconds per epoch: closely (the buffer's size and the patch mode too), and roughly."""
+    rough = (spec.agent, spec.hidden, spec.num_critics, spec.num_rollouts, spec.updates_per_epoch)
+    return rough + (spec.k, spec.buffer_retain_epochs, spec.soft_patch, spec.bf16), rough
+
+
+def epoch_seconds(archive: Path) -> dict[tuple, float]:
+    """Median wall seconds per epoch of the archived runs, under both of `_cost_keys` (the median over runs
+    of each run's median epoch; wall_s is cumulative and restarts at a resume, so only rises count)."""
+    per_key: dict[tuple, list[float]] = {}
+    for d in sorted(archive.iterdir()) if archive.is_dir() else ():
+        try:
+            spec = GridRunSpec.from_json(json.loads((d / "spec.json").read_text()))
+            with open(d / "metrics.csv", newline="") as f:
+                wall = [float(r["wall_s"]) for r in csv.DictReader(f)]
+        except (OSError, KeyError, ValueError, TypeError):
+            continue  # not a run with timings: nothing to learn from it
+        steps = [b - a for a, b in zip([0.0, *wall[:-1]], wall, strict=True) if b > a]
+        for key in _cost_keys(spec) if steps else ():
+            per_key.setdefault(key, []).append(statistics.median(steps))
+    return {key: statistics.median(v) for key, v in per_key.items()}
+
+
+def estimate_line(left: dict[GridRunSpec, int], archive: str | Path) -> str:
+    """How long the pending runs' epochs left (`left`) take on one core, from like archived runs' times."""
+    seconds = epoch_seconds(Path(archive))
+    known, unknown = 0.0, 0
+    for spec, epochs in left.items():
+        close, rough = _cost_keys(spec)
+        per_epoch = seconds.get(close, seconds.get(rough))
+        known += epochs * per_epoch if per_epoch is not None else 0.0
+        unknown += per_epoch is None
+    if not known:
+        return f"(no time estimate: no archived run in {archive}/ is like these)"
+    note = f"; {unknown} run(s) with no like archived run not counted" if unknown else ""
+    return (f"(estimated {known / 3600:.1f} h of one-core work, {known / 7200:.1f} h with 2 workers, from the "
+            f"per-epoch times of like runs in {archive}/, which depend on the host and its load{note})")

@@ -10,7 +10,7 @@ import socket
 import subprocess
 import sys
 import time
-from dataclasses import replace
+from dataclasses import asdict, replace
 
 import numpy as np
 import pytest
@@ -195,9 +195,10 @@ def test_runs_finished_in_the_archive_are_neither_pending_nor_trained_again(tmp_
     _write_run(archive / alpha[1].run_name, 3, finished=False)
     lines = pending_report(out, ["alpha"], finished_in=archive).splitlines()
     assert lines[0].startswith(f"{len(alpha) - 1} of {len(alpha)} ")
-    assert [line.split()[4] for line in lines[1:-1]] == [s.run_name for s in alpha[1:]]
+    assert [line.split()[4] for line in lines[1:-2]] == [s.run_name for s in alpha[1:]]
     assert lines[1].endswith(f"{alpha[1].run_name}  (archived: 3 epochs, no checkpoint)")
-    assert lines[-1] == f"(1 finished in the archive {archive}/ are not listed)"
+    assert lines[-2] == f"(1 finished in the archive {archive}/ are not listed)"
+    assert lines[-1].startswith("(no time estimate")  # these fake runs have no spec.json or wall_s
     assert len(pending_report(out, ["alpha"]).splitlines()) == len(alpha) + 1  # no archive: all listed
 
     trained = []
@@ -312,3 +313,22 @@ def test_the_optimal_policy_scores_100_for_any_goal(goal):
     starts = sample_starts(np.random.default_rng(5), 20_000, params)
     returns = undiscounted_return(lambda s: optimal_actions(s, params), starts, params)
     assert normalized_score(returns, params).mean() == pytest.approx(100.0, abs=0.5)
+
+
+def test_pending_estimates_the_time_left_from_like_archived_runs(tmp_path):
+    """--pending's last line: epochs left x the median seconds per epoch of archived runs like each (the
+    cumulative wall_s restarts at a resume: the drop is not an epoch); runs with no like run are named."""
+    from agents.study_runner import estimate_line
+
+    spec = GridRunSpec(agent="sac", k=5, epochs=40)
+    like = tmp_path / "archive" / replace(spec, seed=7).run_name
+    like.mkdir(parents=True)
+    (like / "spec.json").write_text(json.dumps(asdict(replace(spec, seed=7))))
+    wall = [36.0 * e for e in range(1, 6)] + [36.0, 72.0, 108.0]  # resumed after epoch 5
+    (like / "metrics.csv").write_text("epoch,wall_s\n" + "".join(f"{e},{w}\n" for e, w in enumerate(wall, 1)))
+    line = estimate_line({spec: 100}, tmp_path / "archive")
+    assert line.startswith("(estimated 1.0 h of one-core work, 0.5 h with 2 workers") and "not counted" not in line
+    other = GridRunSpec(agent="ravl", k=10, num_critics=7, eta=1.0, hidden=256, epochs=50)
+    assert "1 run(s) with no like archived run not counted" in estimate_line({spec: 100, other: 50},
+                                                                            tmp_path / "archive")
+    assert estimate_line({other: 50}, tmp_path / "archive").startswith("(no time estimate")
