@@ -39,10 +39,10 @@ def blocks(text: str) -> list[tuple[str, int, int]]:
     a ValueError names the line of a block left open, a stray end marker, or a nested block."""
     out, lines, start = [], text.split("\n"), None
     for i, line in enumerate(lines):
-        if _OPEN.match(line):
+        if opened := _OPEN.match(line):
             if start is not None:
                 raise ValueError(f"line {i + 1}: a generated block opens inside the one opened at line {start[1]}")
-            start = (_OPEN.match(line)["source"], i + 1)
+            start = (opened["source"], i + 1)
         elif line == _CLOSE:
             if start is None:
                 raise ValueError(f"line {i + 1}: '{_CLOSE}' without a '<!-- generated: ... -->' before it")
