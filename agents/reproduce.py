@@ -260,16 +260,19 @@ def reproduce_gridworld(args) -> int:
     if args.summarize:
         print(summarize(out))
         return 0
-    if (args.compare or args.grid) and not args.verdicts:
-        raise SystemExit("--compare and --grid go with --verdicts (they show verdict counts)")
-    if args.compare and args.grid:
-        raise SystemExit("--compare and --grid are two views: give one")
+    views = [name for name in ("compare", "grid", "findings") if getattr(args, name)]
+    if views and not args.verdicts:
+        raise SystemExit("--compare, --grid and --findings go with --verdicts (they show verdict counts)")
+    if len(views) > 1:
+        raise SystemExit(f"--{' and --'.join(views)} are views of --verdicts: give one")
     if args.verdicts:
+        from .study_findings import findings_table
         from .study_verdicts import compare_table, grid_tables, verdict_table
 
         try:
             print(compare_table(out, *args.compare) if args.compare
-                  else grid_tables(out) if args.grid else verdict_table(out))
+                  else grid_tables(out) if args.grid else findings_table(out) if args.findings
+                  else verdict_table(out))
         except (FileNotFoundError, ValueError) as e:
             raise SystemExit(f"error: {e}") from None
         return 0

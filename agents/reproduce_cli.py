@@ -42,6 +42,9 @@ def add_parser(subparsers, command: str) -> None:
     p.add_argument("--grid", action="store_true",
                    help="with --verdicts: only show the k = 10 sweep of RAVL's N and eta (width 64, auto alpha, "
                         "50 epochs; SAC as N = 2) as one N x eta matrix per verdict")
+    p.add_argument("--findings", action="store_true",
+                   help="with --verdicts: only count the README's findings over the runs under --out and say "
+                        "whether each still holds (agents.study_findings)")
     p.add_argument("--pending", action="store_true",
                    help="only list the --preset study runs not yet finished under --out, in the order workers "
                         "take them")

@@ -13,6 +13,7 @@ exits 1 (a test runs it, so an archive change without its doc change fails CI). 
 
 - `--verdicts`: `eor reproduce gridworld --verdicts` (agents.study_verdicts.verdict_table);
 - `--verdicts --grid`: the k = 10 sweep as N x eta matrices (grid_tables);
+- `--verdicts --findings`: the README's findings counted, each claim checked (agents.study_findings);
 - `--verdicts --compare A B`: two settings side by side (compare_table; A, B shell patterns, quoted as in a shell);
 - `--summarize GROUP`: that study group's table of `--summarize` (agents.reproduce.summarize).
 
@@ -57,6 +58,7 @@ def render(source: str, archive: Path, memo: dict | None = None) -> str:
     """The text that fills a block with this source, from the runs under `archive`; `memo` keeps the
     `--summarize` output (~8 s over the archive) for the other blocks of one refresh."""
     from .reproduce import summarize
+    from .study_findings import findings_table
     from .study_verdicts import compare_table, grid_tables, verdict_table
 
     words = shlex.split(source)
@@ -64,6 +66,8 @@ def render(source: str, archive: Path, memo: dict | None = None) -> str:
         return verdict_table(archive)
     if words == ["--verdicts", "--grid"]:
         return grid_tables(archive)
+    if words == ["--verdicts", "--findings"]:
+        return findings_table(archive)
     if len(words) == 4 and words[:2] == ["--verdicts", "--compare"]:
         return compare_table(archive, words[2], words[3])
     if len(words) == 2 and words[0] == "--summarize":
@@ -75,7 +79,7 @@ def render(source: str, archive: Path, memo: dict | None = None) -> str:
             raise ValueError(f"--summarize has no group {words[1]!r} under {archive} (groups: {', '.join(sections)})")
         return sections[words[1]]
     raise ValueError(f"unknown generated-block source {source!r}: one of '--verdicts', '--verdicts --grid', "
-                     "'--verdicts --compare A B', '--summarize GROUP'")
+                     "'--verdicts --findings', '--verdicts --compare A B', '--summarize GROUP'")
 
 
 def _sections(summary: str) -> list[tuple[str, str]]:

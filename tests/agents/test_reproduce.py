@@ -210,7 +210,7 @@ def test_compare_sets_two_settings_side_by_side(tmp_path):
     assert "| overestimating | 0/4 | 4/4 | 1.000 | 0.014 |" in table
     with pytest.raises(ValueError, match="must match exactly one setting.*matches 2"):
         compare_table(tmp_path, "ravl_*", "ravl_eta0_*")
-    with pytest.raises(SystemExit, match="--compare and --grid go with --verdicts"):
+    with pytest.raises(SystemExit, match="--compare, --grid and --findings go with --verdicts"):
         main(["reproduce", "gridworld", "--compare", "a", "b", "--out", str(tmp_path)])
     with pytest.raises(SystemExit, match="matches 0: none"):
         main(["reproduce", "gridworld", "--verdicts", "--compare", "x*", "ravl_eta0_*", "--out", str(tmp_path)])
@@ -241,5 +241,5 @@ def test_grid_sets_the_k10_sweep_out_as_n_by_eta_matrices(tmp_path, capsys):
     assert learned[(3, "0")] == "-" and learned[(10, "10")] == "-"  # width 128 and 2-epoch runs are other settings
     main(["reproduce", "gridworld", "--verdicts", "--grid", "--out", str(tmp_path)])
     assert capsys.readouterr().out.strip() == text.strip()
-    with pytest.raises(SystemExit, match="two views"):
+    with pytest.raises(SystemExit, match="are views of --verdicts: give one"):
         main(["reproduce", "gridworld", "--verdicts", "--grid", "--compare", "a", "b", "--out", str(tmp_path)])

@@ -1,0 +1,111 @@
+"""The README's findings on the grid world as counts over the archive, each with the claim it backs checked.
+
+The README sums the study up in a few sentences ("SAC at k = 5 overestimates in every seed", "no RAVL run
+with eta >= 0.1 learned at the paper's goal"). Written by hand, their counts went stale as runs landed. Here
+each finding is a rule over run specs (which archived runs it speaks of), the verdict it is about, and what
+the README says of it: `all` (every matching seed has the verdict), `none` (no seed has it) or `count` (the
+README only quotes the count). `findings_table` pools the per-seed verdicts of `agents.study_verdicts` over
+the matching runs and says whether each claim still holds; the README's table is a generated block
+(`<!-- generated: --verdicts --findings -->`, refreshed by `make study-docs`), and a test fails when a
+newly archived run breaks a claim, so the words must change with the data, not drift from it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from .gridworld import GridRunSpec
+from .study_verdicts import VERDICTS, _rows_under
+
+_PAPER_GOAL = GridRunSpec().goal  # (4, 8): y = 8 lies beyond the 5-step reach box, inside the 10-step one
+_TABLE6_RETAIN = GridRunSpec().buffer_retain_epochs  # table 6's 5-epoch buffer
+CLAIMS = ("all", "none", "count")
+
+
+@dataclass(frozen=True)
+class Finding:
+    key: str  # the row's letter, cited by the README's prose
+    runs: str  # which runs, in words
+    match: Callable[[GridRunSpec], bool]
+    verdict: str  # the verdict the claim is about (one of study_verdicts.VERDICTS)
+    claim: str  # all | none | count
+
+    def __post_init__(self):
+        if self.verdict not in VERDICTS or self.claim not in CLAIMS:
+            raise ValueError(f"finding {self.key}: verdict must be one of {VERDICTS} and claim one of {CLAIMS}, "
+                             f"got {self.verdict!r}, {self.claim!r}")
+
+
+def _auto(s: GridRunSpec) -> bool:
+    """Auto-tuned alpha (to any target entropy) and table 6's buffer."""
+    return s.alpha is None and s.buffer_retain_epochs == _TABLE6_RETAIN
+
+
+def _k10_n3(s: GridRunSpec) -> bool:
+    return (s.agent == "ravl" and s.num_critics == 3 and s.k == 10 and s.hidden == 64 and s.num_rollouts == 50_000
+            and s.updates_per_epoch == 1000 and s.goal == _PAPER_GOAL and _auto(s))
+
+
+FINDINGS = (
+    Finding("a", "SAC, k = 5, the paper's goal, auto alpha, table 6's buffer (any width, rollouts, updates, bf16)",
+            lambda s: s.agent == "sac" and s.k == 5 and s.goal == _PAPER_GOAL and _auto(s),
+            "overestimating", "all"),
+    Finding("b", "SAC, k = 5, goal (2, 4) inside the reach box",
+            lambda s: s.agent == "sac" and s.k == 5 and s.goal == (2.0, 4.0), "both", "all"),
+    Finding("c", "SAC-OraclePatch, every archived setting (k = 5 and 10, widths 64 and 256, every variant)",
+            lambda s: s.agent == "oracle", "bounded", "all"),
+    Finding("d", "SAC, k = 10, width 256, auto alpha (`--preset paper`)",
+            lambda s: s.agent == "sac" and s.k == 10 and s.hidden == 256 and s.goal == _PAPER_GOAL and _auto(s),
+            "both", "all"),
+    Finding("e", "SAC, k = 10, width 64, 50,000 rollouts, 1,000 updates, auto alpha",
+            lambda s: (s.agent == "sac" and s.k == 10 and s.hidden == 64 and s.num_rollouts == 50_000
+                       and s.updates_per_epoch == 1000 and s.goal == _PAPER_GOAL and _auto(s)),
+            "learned", "count"),
+    Finding("f", "RAVL with eta >= 0.1, the paper's goal (every N, k, width, variant)",
+            lambda s: s.agent == "ravl" and s.eta >= 0.1 and s.goal == _PAPER_GOAL, "learned", "none"),
+    Finding("g", "RAVL with eta >= 0.1, goal (2, 4)",
+            lambda s: s.agent == "ravl" and s.eta >= 0.1 and s.goal == (2.0, 4.0), "learned", "count"),
+    Finding("h", "RAVL / SAC-N with N = 10, auto alpha, table 6's buffer, the paper's goal (any eta, k, width)",
+            lambda s: s.agent == "ravl" and s.num_critics == 10 and s.goal == _PAPER_GOAL and _auto(s),
+            "learned", "none"),
+    Finding("i", "SAC and SAC-N (N = 10, eta = 0), k = 10, alpha fixed at 0.1",
+            lambda s: (s.k == 10 and s.alpha == 0.1 and s.goal == _PAPER_GOAL
+                       and (s.agent == "sac" or (s.agent == "ravl" and s.num_critics == 10 and s.eta == 0))),
+            "both", "all"),
+    Finding("j", "RAVL N = 3, eta = 0.01, k = 10, width 64, 50,000 rollouts, 1,000 updates, auto alpha",
+            lambda s: _k10_n3(s) and s.eta == 0.01, "learned", "count"),
+    Finding("k", "the same with eta = 0 (SAC-N with 3 critics)",
+            lambda s: _k10_n3(s) and s.eta == 0.0, "learned", "count"),
+)
+
+
+def finding_counts(root: Path, findings: tuple[Finding, ...] = FINDINGS) -> list[dict]:
+    """Per finding: the seeds its rule matches under `root`, how many have each verdict, and whether its
+    claim holds (a claim over no runs does not: nothing backs it)."""
+    settings = [(GridRunSpec.from_json(r["_spec"]), r) for r in _rows_under(root)]
+    out = []
+    for f in findings:
+        hits = [r for spec, r in settings if f.match(spec)]
+        n = sum(r["n"] for r in hits)
+        counts = {v: sum(r[f"_{v}"] for r in hits) for v in VERDICTS}
+        k = counts[f.verdict]
+        holds = n > 0 and {"all": k == n, "none": k == 0, "count": True}[f.claim]
+        out.append({"finding": f, "n": n, "settings": len(hits), **counts, "holds": holds})
+    return out
+
+
+def findings_table(root: Path, findings: tuple[Finding, ...] = FINDINGS) -> str:
+    """The markdown table of `finding_counts`."""
+    head = ("row | runs | settings | seeds | " + " | ".join(VERDICTS) + " | the README says | holds")
+    md = ("Counts are seeds of the archived runs each row's rule matches (agents/study_findings.py); verdicts "
+          "as in `--verdicts`.\n\n| " + head + " |\n|" + "---|" * (len(VERDICTS) + 6) + "\n")
+    for c in finding_counts(root, findings):
+        f = c["finding"]
+        says = {"all": f"{f.verdict} in every seed", "none": f"{f.verdict} in no seed",
+                "count": f"quotes the {f.verdict} count"}[f.claim]
+        cells = [f.key, f.runs, str(c["settings"]), str(c["n"]), *(str(c[v]) for v in VERDICTS), says,
+                 "yes" if c["holds"] else "**no**"]
+        md += "| " + " | ".join(cells) + " |\n"
+    return md

@@ -1,0 +1,72 @@
+"""The README's findings counted over runs: rules pick the right runs, claims are judged, a broken or
+unbacked claim says so, and the README's table and claims hold over the archive."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from agents.study_docs import blocks, refresh
+from agents.study_findings import FINDINGS, Finding, finding_counts, findings_table
+from eor_envs.cli import main
+
+from .test_reproduce import _write_run
+
+REPO = Path(__file__).resolve().parents[2]
+ARCHIVE = REPO / "results" / "gridworld"
+
+
+def _rows(table: str) -> dict[str, list[str]]:
+    return {cells[0]: cells for line in table.splitlines() if line.startswith("| ") and not line.startswith("| row")
+            for cells in [[c.strip() for c in line.strip("|").split("|")]]}
+
+
+def test_rules_pool_seeds_across_settings_and_judge_each_claim(tmp_path):
+    # RAVL eta = 1: seed 0 learns, seed 1 parks; RAVL eta = 0.3 at N = 6 parks; SAC collapses (not RAVL)
+    _write_run(tmp_path, "r1_s0", 0, [10, 99], [50, 90], [-20, -5])
+    _write_run(tmp_path, "r1_s1", 1, [0, 0], [5, 6], [1, 1])
+    _write_run(tmp_path, "r6", 0, [0, 0], [5, 6], [1, 1], num_critics=6, eta=0.3)
+    _write_run(tmp_path, "sac", 0, [0, 0], [50, 500], [40, 400], agent="sac", num_critics=2, eta=0.0)
+    ravl = lambda s: s.agent == "ravl"  # noqa: E731
+    findings = (Finding("x", "RAVL never learns", ravl, "learned", "none"),
+                Finding("y", "RAVL always bounded", ravl, "bounded", "all"),
+                Finding("z", "SAC always overestimates", lambda s: s.agent == "sac", "overestimating", "all"),
+                Finding("w", "no such runs", lambda s: s.k == 7, "learned", "count"))
+    counts = {c["finding"].key: c for c in finding_counts(tmp_path, findings)}
+    assert (counts["x"]["settings"], counts["x"]["n"], counts["x"]["learned"]) == (2, 3, 1)
+    assert not counts["x"]["holds"]  # seed 0 learned: the claim is broken
+    assert counts["y"]["holds"] and counts["y"]["bounded"] == 3
+    assert counts["z"]["holds"] and (counts["z"]["n"], counts["z"]["overestimating"]) == (1, 1)
+    assert counts["w"]["n"] == 0 and not counts["w"]["holds"]  # a claim over no runs is not backed
+    rows = _rows(findings_table(tmp_path, findings))
+    assert rows["x"][-2:] == ["learned in no seed", "**no**"] and rows["y"][-1] == "yes"
+    assert rows["w"][-2:] == ["quotes the learned count", "**no**"]
+    assert rows["x"][2:8] == ["2", "3", "1", "3", "0", "1"]  # settings, seeds, learned, bounded, over, both
+
+
+def test_a_finding_with_an_unknown_verdict_or_claim_is_refused():
+    with pytest.raises(ValueError, match="finding q: verdict must be one of"):
+        Finding("q", "x", lambda s: True, "diverged", "all")
+    with pytest.raises(ValueError, match="claim one of"):
+        Finding("q", "x", lambda s: True, "learned", "most")
+
+
+def test_the_cli_prints_the_findings_table(tmp_path, capsys):
+    _write_run(tmp_path, "sac", 0, [0, 0], [50, 500], [40, 400], agent="sac", num_critics=2, eta=0.0)
+    main(["reproduce", "gridworld", "--verdicts", "--findings", "--out", str(tmp_path)])
+    assert capsys.readouterr().out.strip() == findings_table(tmp_path).strip()
+    with pytest.raises(SystemExit, match="--findings go with --verdicts"):
+        main(["reproduce", "gridworld", "--findings", "--out", str(tmp_path)])
+
+
+def test_every_readme_claim_holds_over_the_archive_and_its_table_is_current():
+    """A newly archived run that breaks a README claim fails here: change the README's words (and the rule in
+    agents/study_findings.py) with the data. A stale table: run `make study-docs`."""
+    broken = [f"{c['finding'].key}: {c['finding'].runs} ({c[c['finding'].verdict]} of {c['n']} "
+              f"{c['finding'].verdict})" for c in finding_counts(ARCHIVE) if not c["holds"]]
+    assert not broken, f"README claims no longer backed by results/gridworld: {broken}"
+    readme = REPO / "README.md"
+    assert ["--verdicts --findings"] == [s for s, _, _ in blocks(readme.read_text())]
+    assert refresh(readme, ARCHIVE, check=True) == [], "run `make study-docs` after archiving runs"
+    assert len(FINDINGS) == len({f.key for f in FINDINGS})
