@@ -19,6 +19,7 @@ Runs resume from their checkpoints (`--no-resume` to start over).
 from __future__ import annotations
 
 import contextlib
+import json
 import multiprocessing as mp
 import signal
 from pathlib import Path
@@ -195,13 +196,21 @@ def summarize(root: Path) -> str:
 ARCHIVED = ("spec.json", "metrics.csv", "history.pt", "policy.pt", "critics.pt")  # ~250 KB a run at width 64
 
 
-def archive_runs(src: Path, dst: Path) -> list[str]:
+def archive_runs(src: Path, dst: Path, finished_only: bool = False) -> list[str]:
     """Copy what `--summarize`, the figures and `eor evaluate` need of every run under `src` (not the
     checkpoint, which holds the whole buffer) to `dst/<run>/`, each file written atomically; returns the
     runs copied. `results/gridworld/` in the repository is such an archive: run directories are
-    git-ignored, so without it a fresh checkout would lose every measured number behind the docs' tables."""
+    git-ignored, so without it a fresh checkout would lose every measured number behind the docs' tables.
+    finished_only: skip runs short of their planned epochs and runs a live worker has claimed (a study
+    worker's directory while it trains), so archiving beside running workers copies only what is done."""
+    from .study_claims import claim_alive, is_finished
+
     copied = []
     for d in sorted(p for p in Path(src).iterdir() if (p / "metrics.csv").is_file() and (p / "spec.json").is_file()):
+        if finished_only:
+            spec = GridRunSpec.from_json(json.loads((d / "spec.json").read_text()))
+            if not is_finished(d, spec) or ((d / "claim").exists() and claim_alive(d / "claim")):
+                continue
         for name in ARCHIVED:
             if (d / name).is_file():
                 atomic_write_bytes(Path(dst) / d.name / name, (d / name).read_bytes())
@@ -276,8 +285,10 @@ def reproduce_gridworld(args) -> int:
         except (FileNotFoundError, ValueError) as e:
             raise SystemExit(f"error: {e}") from None
         return 0
+    if args.finished and not args.archive:
+        raise SystemExit("--finished goes with --archive DIR (it selects the runs to copy)")
     if args.archive:
-        runs = archive_runs(out, Path(args.archive))
+        runs = archive_runs(out, Path(args.archive), finished_only=args.finished)
         print(f"archived {len(runs)} run(s) from {out}/ into {args.archive}/ ({', '.join(ARCHIVED)})")
         return 0
     if args.only:

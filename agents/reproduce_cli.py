@@ -51,6 +51,9 @@ def add_parser(subparsers, command: str) -> None:
     p.add_argument("--archive", metavar="DIR", default=None,
                    help="only copy every run's spec, metrics, history, final policy and critics (not its checkpoint) "
                         "from --out into DIR, e.g. results/gridworld (then --summarize --out DIR works there)")
+    p.add_argument("--finished", action="store_true",
+                   help="with --archive: only runs with all their epochs and no live worker's claim (safe beside "
+                        "running study workers)")
     p.add_argument("--finished-in", metavar="DIR", default="results/gridworld",
                    help="with --preset study or --pending: runs finished in this archive (an --archive copy) "
                         "count as finished and are not trained again (default results/gridworld; 'none' "

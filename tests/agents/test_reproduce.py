@@ -243,3 +243,28 @@ def test_grid_sets_the_k10_sweep_out_as_n_by_eta_matrices(tmp_path, capsys):
     assert capsys.readouterr().out.strip() == text.strip()
     with pytest.raises(SystemExit, match="are views of --verdicts: give one"):
         main(["reproduce", "gridworld", "--verdicts", "--grid", "--compare", "a", "b", "--out", str(tmp_path)])
+
+
+def test_archiving_finished_runs_skips_unfinished_and_live_claimed_ones(tmp_path, capsys):
+    import os
+    import socket
+
+    src, dst = tmp_path / "runs", tmp_path / "archive"
+    dead = {"pid": 2**22 + 12345, "host": socket.gethostname()}  # above Linux's default pid_max: no such process
+    for name, history, owner in [("done", True, None), ("short", False, None),
+                                 ("training", True, {"pid": os.getpid(), "host": socket.gethostname()}),
+                                 ("stale", True, dead)]:
+        d = _write_run(src, name, 0, [10, 99], [50, 90], [-20, -5])
+        if history:
+            (d / "history.pt").write_bytes(b"h")
+        if owner:
+            (d / "claim").write_text(json.dumps(owner))
+    assert main(["reproduce", "gridworld", "--out", str(src), "--archive", str(dst), "--finished"]) == 0
+    assert "archived 2 run(s)" in capsys.readouterr().out
+    assert sorted(p.name for p in dst.iterdir()) == ["done", "stale"]
+    assert not (dst / "stale" / "claim").exists()  # claims are not archived
+    from agents.reproduce import archive_runs
+
+    assert archive_runs(src, tmp_path / "all") == ["done", "short", "stale", "training"]
+    with pytest.raises(SystemExit, match="--finished goes with --archive"):
+        main(["reproduce", "gridworld", "--out", str(src), "--finished"])
