@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .gridworld import GridRunSpec
-from .study_verdicts import VERDICTS, _rows_under
+from .study_verdicts import VERDICTS, setting_rows
 
 _PAPER_GOAL = GridRunSpec().goal  # (4, 8): y = 8 lies beyond the 5-step reach box, inside the 10-step one
 _TABLE6_RETAIN = GridRunSpec().buffer_retain_epochs  # table 6's 5-epoch buffer
@@ -84,7 +84,7 @@ FINDINGS = (
 def finding_counts(root: Path, findings: tuple[Finding, ...] = FINDINGS) -> list[dict]:
     """Per finding: the seeds its rule matches under `root`, how many have each verdict, and whether its
     claim holds (a claim over no runs does not: nothing backs it)."""
-    settings = [(GridRunSpec.from_json(r["_spec"]), r) for r in _rows_under(root)]
+    settings = [(GridRunSpec.from_json(r["_spec"]), r) for r in setting_rows(root)]
     out = []
     for f in findings:
         hits = [r for spec, r in settings if f.match(spec)]

@@ -87,7 +87,8 @@ def verdict_rows(runs: list[dict]) -> list[dict]:
     return sorted(rows, key=lambda r: r["_key"])
 
 
-def _rows_under(root: Path) -> list[dict]:
+def setting_rows(root: Path) -> list[dict]:
+    """`verdict_rows` of every run (spec.json + metrics.csv) under `root`; names a missing or empty root."""
     from .gridworld_plots import load_runs
 
     root = Path(root)
@@ -101,7 +102,7 @@ def _rows_under(root: Path) -> list[dict]:
 
 def verdict_table(root: Path) -> str:
     """The markdown verdict table of every run under `root` (finished or not)."""
-    rows = _rows_under(root)
+    rows = setting_rows(root)
     head = ["setting", "seeds", "epochs", "learned", "bounded", "overestimating", "both", "per_seed"]
     names = {"per_seed": "per seed: score, mean Q min..max", "both": "learned, bounded, not overestimating"}
     md = (f"Counts are seeds. learned: score >= {LEARNED_SCORE:.0f}; bounded: mean Q within "
@@ -130,7 +131,7 @@ def grid_tables(root: Path) -> str:
         return _spec_label(spec)
 
     cells = {}
-    for r in _rows_under(root):
+    for r in setting_rows(root):
         n, eta = r["_spec"]["num_critics"], r["_spec"]["eta"]
         if (n > 2 or eta == 0.0) and r["setting"] == cell_label(n, eta):
             cells[(n, eta)] = r
@@ -171,7 +172,7 @@ def _one_setting(rows: list[dict], pattern: str) -> dict:
 
 def compare_table(root: Path, pattern_a: str, pattern_b: str) -> str:
     """Two settings' verdict counts side by side with one-sided Fisher exact p-values per verdict."""
-    rows = _rows_under(root)
+    rows = setting_rows(root)
     a, b = _one_setting(rows, pattern_a), _one_setting(rows, pattern_b)
     md = (f"A: {a['setting']} (seeds {a['seeds']})\nB: {b['setting']} (seeds {b['seeds']})\n\n"
           "| verdict | A | B | p (A more often) | p (A less often) |\n|---|---|---|---|---|\n")
