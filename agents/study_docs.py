@@ -18,7 +18,10 @@ exits 1 (a test runs it, so an archive change without its doc change fails CI). 
 - `--summarize GROUP`: that study group's table of `--summarize` (agents.reproduce.summarize).
 
 Everything outside the blocks is left as it is: the hand-written rows of runs made before the archive existed
-stay beside the generated ones.
+stay beside the generated ones, in tables under a line starting "Earlier rows, not in the archive". When a rerun
+puts a setting into the archive and its generated row equals such an earlier row cell for cell (the earlier
+label's trailing "(note)" aside), the earlier row says nothing more: `--drop-repeated` removes those rows
+(`repeated_rows` finds them, within the same "#" section), and `--check` counts them as stale too.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ from pathlib import Path
 ARCHIVE = Path("results/gridworld")
 _OPEN = re.compile(r"^<!-- generated: (?P<source>.*?) -->$")
 _CLOSE = "<!-- end generated -->"
+EARLIER = "Earlier rows, not in the archive"
 
 
 def blocks(text: str) -> list[tuple[str, int, int]]:
@@ -88,6 +92,51 @@ def _sections(summary: str) -> list[tuple[str, str]]:
     return [(g.strip(), body.strip()) for g, body in zip(parts[::2], parts[1::2], strict=True)]
 
 
+def _cells(line: str) -> list[str]:
+    return [c.strip() for c in line.strip().strip("|").split("|")]
+
+
+def _is_row(line: str) -> bool:
+    """A table body row: not a header (its first cell names a column) nor the |---| rule under it."""
+    return line.startswith("| ") and not set(line) <= set("|-: ") and _cells(line)[0] not in ("agent", "setting")
+
+
+def _base_label(label: str) -> str:
+    """An earlier row's setting label without the note an earlier session appended, e.g. ' (to epoch 60)'."""
+    head, sep, rest = label.partition("] ")
+    return head + sep + rest.split(" (", 1)[0] if sep else label
+
+
+def repeated_rows(text: str) -> list[int]:
+    """Line indices of earlier (hand-kept) table rows that a generated table in the same section now prints
+    exactly: same setting, same cells."""
+    lines = text.split("\n")
+    inside = {i for _, first, end in blocks(text) for i in range(first, end)}
+    generated: dict[int, dict[str, list[str]]] = {}
+    earlier: list[tuple[int, int]] = []  # (section, line index)
+    section, in_earlier = 0, False
+    for i, line in enumerate(lines):
+        if line.startswith("#"):
+            section, in_earlier = i, False
+        elif i in inside:
+            if _is_row(line):
+                generated.setdefault(section, {})[_cells(line)[0]] = _cells(line)[1:]
+        elif line.startswith(EARLIER):
+            in_earlier = True
+        elif in_earlier and _is_row(line):
+            earlier.append((section, i))
+        elif in_earlier and not line.startswith("|") and line.strip() and i > 0 and lines[i - 1].startswith("|"):
+            in_earlier = False  # prose after the earlier table ends it
+    return [i for sec, i in earlier
+            if generated.get(sec, {}).get(_base_label(_cells(lines[i])[0])) == _cells(lines[i])[1:]]
+
+
+def without_repeated(text: str) -> tuple[str, int]:
+    """text without its repeated earlier rows, and how many there were."""
+    drop = set(repeated_rows(text))
+    return "\n".join(line for i, line in enumerate(text.split("\n")) if i not in drop), len(drop)
+
+
 def refreshed(text: str, archive: Path) -> tuple[str, list[str]]:
     """text with every block refilled from `archive`, and the sources of the blocks whose text changed."""
     lines, stale, done, memo = text.split("\n"), [], 0, {}
@@ -101,11 +150,17 @@ def refreshed(text: str, archive: Path) -> tuple[str, list[str]]:
     return "\n".join(out + lines[done:]), stale
 
 
-def refresh(doc: Path, archive: Path = ARCHIVE, check: bool = False) -> list[str]:
-    """Refill doc's blocks (unless check) and return the sources of those that were stale."""
+def refresh(doc: Path, archive: Path = ARCHIVE, check: bool = False,
+            drop_repeated: bool = False) -> tuple[list[str], int]:
+    """Refill doc's blocks (unless check; and drop its repeated earlier rows if drop_repeated): the sources of
+    the blocks that were stale, and how many earlier rows the archive repeats (that were, if dropped)."""
     text = doc.read_text()
     new, stale = refreshed(text, archive)
-    if stale and not check:
+    if drop_repeated and not check:
+        new, repeated = without_repeated(new)
+    else:
+        repeated = len(repeated_rows(new))
+    if new != text and not check:
         fd, tmp = tempfile.mkstemp(dir=doc.parent, prefix=f".{doc.name}.", suffix=".tmp")
         try:
             with os.fdopen(fd, "w") as f:
@@ -114,7 +169,7 @@ def refresh(doc: Path, archive: Path = ARCHIVE, check: bool = False) -> list[str
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
             raise
-    return stale
+    return stale, repeated
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -122,20 +177,25 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("docs", nargs="+", type=Path, help="markdown files with generated blocks")
     parser.add_argument("--archive", type=Path, default=ARCHIVE, help="the runs the tables come from")
     parser.add_argument("--check", action="store_true", help="only list stale blocks; exit 1 if any")
+    parser.add_argument("--drop-repeated", action="store_true",
+                        help="remove earlier rows that the archive's generated rows now repeat exactly")
     args = parser.parse_args(argv)
     if not args.archive.is_dir():
         parser.error(f"no archive directory {args.archive}")
     stale_any = False
     for doc in args.docs:
         try:
-            stale = refresh(doc, args.archive, check=args.check)
+            stale, repeated = refresh(doc, args.archive, check=args.check, drop_repeated=args.drop_repeated)
         except (OSError, ValueError) as e:
             parser.error(f"{doc}: {e}")
-        stale_any |= bool(stale)
+        stale_any |= bool(stale) or bool(repeated)
         verb = "stale" if args.check else "refreshed"
         print(f"{doc}: {len(stale)} block(s) {verb}" + "".join(f"\n  {s}" for s in stale))
+        if repeated:
+            done = args.drop_repeated and not args.check
+            print(f"{doc}: {repeated} earlier row(s) repeated exactly by the archive"
+                  + (", removed" if done else "; --drop-repeated removes them"))
     return 1 if args.check and stale_any else 0
-
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from agents.study_docs import blocks, main, refresh, refreshed, render
+from agents.study_docs import blocks, main, refresh, refreshed, render, repeated_rows
 from agents.study_verdicts import verdict_table
 
 REPO = Path(__file__).resolve().parents[2]
@@ -33,11 +33,11 @@ def _doc(body: str) -> str:
 def test_a_block_is_refilled_from_the_archive_and_the_prose_around_it_kept(small_archive, tmp_path):
     doc = tmp_path / "doc.md"
     doc.write_text(_doc("| an old table |"))
-    assert refresh(doc, small_archive) == ["--verdicts"]
+    assert refresh(doc, small_archive) == (["--verdicts"], 0)
     text = doc.read_text()
     assert text == _doc(verdict_table(small_archive).strip("\n"))
     assert "| an old table |" not in text and "SAC [k=5]" in text and "SAC-OraclePatch [k=10]" in text
-    assert refresh(doc, small_archive) == []  # now current: nothing to do
+    assert refresh(doc, small_archive) == ([], 0)  # now current: nothing to do
     assert [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp")] == []
 
 
@@ -49,6 +49,51 @@ def test_check_reports_stale_blocks_and_leaves_the_file_alone(small_archive, tmp
     assert doc.read_text() == _doc("| an old table |")
     assert main([str(doc), "--archive", str(small_archive)]) == 0
     assert main([str(doc), "--archive", str(small_archive), "--check"]) == 0
+
+
+_EARLIER_DOC = """# Group A
+
+<!-- generated: --summarize g -->
+| agent | seeds | score |
+|---|---|---|
+| SAC [k=5] w64 | 3 | 1.0 |
+| RAVL [k=5] w64 | 2 | 5.0 |
+<!-- end generated -->
+
+Earlier rows, not in the archive (kept as printed):
+
+| agent | seeds | score |
+|---|---|---|
+| SAC [k=5] w64 (to epoch 30) | 3 | 1.0 |
+| RAVL [k=5] w64 | 1 | 5.0 |
+| SAC-N [k=5] w64 | 3 | 1.0 |
+
+prose after the table.
+
+# Group B
+
+Earlier rows, not in the archive:
+
+| agent | seeds | score |
+|---|---|---|
+| RAVL [k=5] w64 | 2 | 5.0 |
+"""
+
+
+def test_earlier_rows_the_archive_repeats_exactly_are_found_and_only_those(tmp_path, monkeypatch):
+    lines = _EARLIER_DOC.split("\n")
+    # the SAC row equals its generated row once its note is set aside; RAVL differs in seeds; SAC-N has no
+    # generated row; group B's RAVL row equals group A's generated one, but in another section
+    assert [lines[i] for i in repeated_rows(_EARLIER_DOC)] == ["| SAC [k=5] w64 (to epoch 30) | 3 | 1.0 |"]
+    doc = tmp_path / "doc.md"
+    doc.write_text(_EARLIER_DOC)
+    monkeypatch.setattr("agents.study_docs.refreshed", lambda text, archive: (text, []))  # blocks as they are
+    assert refresh(doc, tmp_path, check=True) == ([], 1) and doc.read_text() == _EARLIER_DOC
+    assert refresh(doc, tmp_path) == ([], 1) and doc.read_text() == _EARLIER_DOC  # kept unless asked
+    assert main([str(doc), "--archive", str(tmp_path), "--check"]) == 1
+    assert refresh(doc, tmp_path, drop_repeated=True) == ([], 1)
+    assert doc.read_text() == _EARLIER_DOC.replace("| SAC [k=5] w64 (to epoch 30) | 3 | 1.0 |\n", "")
+    assert main([str(doc), "--archive", str(tmp_path), "--check"]) == 0
 
 
 def test_summarize_blocks_take_one_group_of_the_summary(small_archive):
@@ -84,4 +129,4 @@ def test_the_study_page_tables_match_the_archive():
     """Archiving runs without refreshing the page (`make study-docs`) fails here, naming the stale tables."""
     doc = REPO / "docs" / "gridworld_study.md"
     assert len(blocks(doc.read_text())) >= 3
-    assert refresh(doc, ARCHIVE, check=True) == [], "run `make study-docs` after archiving runs"
+    assert refresh(doc, ARCHIVE, check=True) == ([], 0), "run `make study-docs` (--drop-repeated) after archiving runs"

@@ -68,5 +68,5 @@ def test_every_readme_claim_holds_over_the_archive_and_its_table_is_current():
     assert not broken, f"README claims no longer backed by results/gridworld: {broken}"
     readme = REPO / "README.md"
     assert ["--verdicts --findings"] == [s for s, _, _ in blocks(readme.read_text())]
-    assert refresh(readme, ARCHIVE, check=True) == [], "run `make study-docs` after archiving runs"
+    assert refresh(readme, ARCHIVE, check=True) == ([], 0), "run `make study-docs` after archiving runs"
     assert len(FINDINGS) == len({f.key for f in FINDINGS})
