@@ -4,10 +4,12 @@ The README sums the study up in a few sentences ("SAC at k = 5 overestimates in 
 with eta >= 0.1 learned at the paper's goal"). Written by hand, their counts went stale as runs landed. Here
 each finding is a rule over run specs (which archived runs it speaks of), the verdict it is about, and what
 the README says of it: `all` (every matching seed has the verdict), `none` (no seed has it) or `count` (the
-README only quotes the count). `findings_table` pools the per-seed verdicts of `agents.study_verdicts` over
-the matching runs and says whether each claim still holds; the README's table is a generated block
-(`<!-- generated: --verdicts --findings -->`, refreshed by `make study-docs`), and a test fails when a
-newly archived run breaks a claim, so the words must change with the data, not drift from it.
+README quotes "k of n seeds", which the finding carries as `quoted` and which must equal the archive's
+count). `findings_table` pools the per-seed verdicts of `agents.study_verdicts` over the matching runs and
+says whether each claim still holds; the README's table is a generated block (`<!-- generated: --verdicts
+--findings -->`, refreshed by `make study-docs`), and a test fails when a newly archived run breaks a claim,
+so the words must change with the data, not drift from it. What the test cannot see is whether a rule
+matches its sentence: each row prints its rule in words and how many settings it pooled.
 """
 
 from __future__ import annotations
@@ -31,11 +33,17 @@ class Finding:
     match: Callable[[GridRunSpec], bool]
     verdict: str  # the verdict the claim is about (one of study_verdicts.VERDICTS)
     claim: str  # all | none | count
+    quoted: tuple[int, int] | None = None  # (k, n) of a count claim: the README says "k of n seeds"
 
     def __post_init__(self):
         if self.verdict not in VERDICTS or self.claim not in CLAIMS:
             raise ValueError(f"finding {self.key}: verdict must be one of {VERDICTS} and claim one of {CLAIMS}, "
                              f"got {self.verdict!r}, {self.claim!r}")
+        if (self.claim == "count") != (self.quoted is not None):
+            raise ValueError(f"finding {self.key}: a count claim, and only one, carries quoted=(k, n), the numbers "
+                             f"the README quotes; got claim {self.claim!r} with quoted={self.quoted!r}")
+        if self.quoted is not None and not (len(self.quoted) == 2 and 0 <= self.quoted[0] <= self.quoted[1]):
+            raise ValueError(f"finding {self.key}: quoted must be (k, n) with 0 <= k <= n, got {self.quoted!r}")
 
 
 def _auto(s: GridRunSpec) -> bool:
@@ -43,30 +51,73 @@ def _auto(s: GridRunSpec) -> bool:
     return s.alpha is None and s.buffer_retain_epochs == _TABLE6_RETAIN
 
 
+def _sac_k5(s: GridRunSpec) -> bool:
+    return s.agent == "sac" and s.k == 5 and s.goal == _PAPER_GOAL and _auto(s)
+
+
+def _oracle_k10_w256(s: GridRunSpec) -> bool:
+    return s.agent == "oracle" and s.k == 10 and s.hidden == 256 and s.goal == _PAPER_GOAL and _auto(s)
+
+
+def _oracle_near_goal(s: GridRunSpec) -> bool:
+    return s.agent == "oracle" and s.goal == (2.0, 4.0)
+
+
+def _oracle_k10_ret50(s: GridRunSpec) -> bool:
+    return s.agent == "oracle" and s.k == 10 and s.buffer_retain_epochs == 50 and s.goal == _PAPER_GOAL
+
+
+def _oracle_k10_a001(s: GridRunSpec) -> bool:
+    return (s.agent == "oracle" and s.k == 10 and s.alpha == 0.01 and not s.soft_patch
+            and s.buffer_retain_epochs == _TABLE6_RETAIN and s.goal == _PAPER_GOAL)
+
+
+def _oracle_other(s: GridRunSpec) -> bool:
+    named = (_oracle_k10_w256, _oracle_near_goal, _oracle_k10_ret50, _oracle_k10_a001)
+    return s.agent == "oracle" and not any(rule(s) for rule in named)
+
+
+def _ravl_near_goal(s: GridRunSpec, n: int) -> bool:
+    return s.agent == "ravl" and s.eta >= 0.1 and s.goal == (2.0, 4.0) and s.num_critics == n
+
+
 def _k10_n3(s: GridRunSpec) -> bool:
     return (s.agent == "ravl" and s.num_critics == 3 and s.k == 10 and s.hidden == 64 and s.num_rollouts == 50_000
             and s.updates_per_epoch == 1000 and s.goal == _PAPER_GOAL and _auto(s))
 
 
+# Sub-rows (a1, c1...) carry the counts the README's prose quotes inside a row's sentence.
 FINDINGS = (
     Finding("a", "SAC, k = 5, the paper's goal, auto alpha, table 6's buffer (any width, rollouts, updates, bf16)",
-            lambda s: s.agent == "sac" and s.k == 5 and s.goal == _PAPER_GOAL and _auto(s),
-            "overestimating", "all"),
+            _sac_k5, "overestimating", "all"),
+    Finding("a1", "the same runs (mean Q within [-10, 100] throughout)", _sac_k5, "bounded", "count", (3, 14)),
     Finding("b", "SAC, k = 5, goal (2, 4) inside the reach box",
             lambda s: s.agent == "sac" and s.k == 5 and s.goal == (2.0, 4.0), "both", "all"),
     Finding("c", "SAC-OraclePatch, every archived setting (k = 5 and 10, widths 64 and 256, every variant)",
             lambda s: s.agent == "oracle", "bounded", "all"),
+    Finding("c1", "SAC-OraclePatch, k = 10, width 256, auto alpha (`--preset paper`)",
+            _oracle_k10_w256, "learned", "count", (2, 3)),
+    Finding("c2", "SAC-OraclePatch, goal (2, 4)", _oracle_near_goal, "learned", "count", (3, 3)),
+    Finding("c3", "SAC-OraclePatch, k = 10, a 50-epoch buffer (50 or 100 epochs, any patch schedule)",
+            _oracle_k10_ret50, "learned", "count", (3, 4)),
+    Finding("c4", "SAC-OraclePatch, k = 10, alpha fixed at 0.01, table 6's buffer",
+            _oracle_k10_a001, "learned", "count", (1, 2)),
+    Finding("c5", "SAC-OraclePatch, every other setting (k = 5 at the paper's goal; k = 10 at width 64 with "
+                  "table 6's buffer, alpha auto or 0.1, any entropy target or patch)",
+            _oracle_other, "learned", "none"),
     Finding("d", "SAC, k = 10, width 256, auto alpha (`--preset paper`)",
             lambda s: s.agent == "sac" and s.k == 10 and s.hidden == 256 and s.goal == _PAPER_GOAL and _auto(s),
             "both", "all"),
     Finding("e", "SAC, k = 10, width 64, 50,000 rollouts, 1,000 updates, auto alpha",
             lambda s: (s.agent == "sac" and s.k == 10 and s.hidden == 64 and s.num_rollouts == 50_000
                        and s.updates_per_epoch == 1000 and s.goal == _PAPER_GOAL and _auto(s)),
-            "learned", "count"),
+            "learned", "count", (1, 3)),
     Finding("f", "RAVL with eta >= 0.1, the paper's goal (every N, k, width, variant)",
             lambda s: s.agent == "ravl" and s.eta >= 0.1 and s.goal == _PAPER_GOAL, "learned", "none"),
-    Finding("g", "RAVL with eta >= 0.1, goal (2, 4)",
-            lambda s: s.agent == "ravl" and s.eta >= 0.1 and s.goal == (2.0, 4.0), "learned", "count"),
+    Finding("g", "RAVL with eta >= 0.1, N = 10, goal (2, 4)",
+            lambda s: _ravl_near_goal(s, 10), "learned", "count", (2, 3)),
+    Finding("g1", "the same runs", lambda s: _ravl_near_goal(s, 10), "bounded", "none"),
+    Finding("g2", "RAVL with eta >= 0.1, N = 3, goal (2, 4)", lambda s: _ravl_near_goal(s, 3), "learned", "none"),
     Finding("h", "RAVL / SAC-N with N = 10, auto alpha, table 6's buffer, the paper's goal (any eta, k, width)",
             lambda s: s.agent == "ravl" and s.num_critics == 10 and s.goal == _PAPER_GOAL and _auto(s),
             "learned", "none"),
@@ -75,9 +126,9 @@ FINDINGS = (
                        and (s.agent == "sac" or (s.agent == "ravl" and s.num_critics == 10 and s.eta == 0))),
             "both", "all"),
     Finding("j", "RAVL N = 3, eta = 0.01, k = 10, width 64, 50,000 rollouts, 1,000 updates, auto alpha",
-            lambda s: _k10_n3(s) and s.eta == 0.01, "learned", "count"),
+            lambda s: _k10_n3(s) and s.eta == 0.01, "learned", "count", (10, 20)),
     Finding("k", "the same with eta = 0 (SAC-N with 3 critics)",
-            lambda s: _k10_n3(s) and s.eta == 0.0, "learned", "count"),
+            lambda s: _k10_n3(s) and s.eta == 0.0, "learned", "count", (8, 20)),
 )
 
 
@@ -91,7 +142,7 @@ def finding_counts(root: Path, findings: tuple[Finding, ...] = FINDINGS) -> list
         n = sum(r["n"] for r in hits)
         counts = {v: sum(r[f"_{v}"] for r in hits) for v in VERDICTS}
         k = counts[f.verdict]
-        holds = n > 0 and {"all": k == n, "none": k == 0, "count": True}[f.claim]
+        holds = n > 0 and {"all": k == n, "none": k == 0, "count": (k, n) == f.quoted}[f.claim]
         out.append({"finding": f, "n": n, "settings": len(hits), **counts, "holds": holds})
     return out
 
@@ -104,7 +155,7 @@ def findings_table(root: Path, findings: tuple[Finding, ...] = FINDINGS) -> str:
     for c in finding_counts(root, findings):
         f = c["finding"]
         says = {"all": f"{f.verdict} in every seed", "none": f"{f.verdict} in no seed",
-                "count": f"quotes the {f.verdict} count"}[f.claim]
+                "count": f"{f.verdict} in {f.quoted[0]} of {f.quoted[1]} seeds" if f.quoted else ""}[f.claim]
         cells = [f.key, f.runs, str(c["settings"]), str(c["n"]), *(str(c[v]) for v in VERDICTS), says,
                  "yes" if c["holds"] else "**no**"]
         md += "| " + " | ".join(cells) + " |\n"

@@ -32,24 +32,34 @@ def test_rules_pool_seeds_across_settings_and_judge_each_claim(tmp_path):
     findings = (Finding("x", "RAVL never learns", ravl, "learned", "none"),
                 Finding("y", "RAVL always bounded", ravl, "bounded", "all"),
                 Finding("z", "SAC always overestimates", lambda s: s.agent == "sac", "overestimating", "all"),
-                Finding("w", "no such runs", lambda s: s.k == 7, "learned", "count"))
+                Finding("w", "no such runs", lambda s: s.k == 7, "learned", "count", (0, 0)),
+                Finding("v", "RAVL learned in 1 of 3", ravl, "learned", "count", (1, 3)),
+                Finding("u", "RAVL learned in 2 of 3", ravl, "learned", "count", (2, 3)))
     counts = {c["finding"].key: c for c in finding_counts(tmp_path, findings)}
     assert (counts["x"]["settings"], counts["x"]["n"], counts["x"]["learned"]) == (2, 3, 1)
     assert not counts["x"]["holds"]  # seed 0 learned: the claim is broken
     assert counts["y"]["holds"] and counts["y"]["bounded"] == 3
     assert counts["z"]["holds"] and (counts["z"]["n"], counts["z"]["overestimating"]) == (1, 1)
     assert counts["w"]["n"] == 0 and not counts["w"]["holds"]  # a claim over no runs is not backed
+    assert counts["v"]["holds"] and not counts["u"]["holds"]  # a quoted count must equal the archive's
     rows = _rows(findings_table(tmp_path, findings))
     assert rows["x"][-2:] == ["learned in no seed", "**no**"] and rows["y"][-1] == "yes"
-    assert rows["w"][-2:] == ["quotes the learned count", "**no**"]
+    assert rows["w"][-2:] == ["learned in 0 of 0 seeds", "**no**"]
+    assert rows["v"][-2:] == ["learned in 1 of 3 seeds", "yes"] and rows["u"][-1] == "**no**"
     assert rows["x"][2:8] == ["2", "3", "1", "3", "0", "1"]  # settings, seeds, learned, bounded, over, both
 
 
-def test_a_finding_with_an_unknown_verdict_or_claim_is_refused():
+def test_a_finding_with_an_unknown_verdict_or_claim_or_a_bad_quote_is_refused():
     with pytest.raises(ValueError, match="finding q: verdict must be one of"):
         Finding("q", "x", lambda s: True, "diverged", "all")
     with pytest.raises(ValueError, match="claim one of"):
         Finding("q", "x", lambda s: True, "learned", "most")
+    with pytest.raises(ValueError, match="a count claim, and only one, carries quoted"):
+        Finding("q", "x", lambda s: True, "learned", "count")
+    with pytest.raises(ValueError, match="a count claim, and only one, carries quoted"):
+        Finding("q", "x", lambda s: True, "learned", "all", (1, 2))
+    with pytest.raises(ValueError, match=r"quoted must be \(k, n\) with 0 <= k <= n"):
+        Finding("q", "x", lambda s: True, "learned", "count", (3, 2))
 
 
 def test_the_cli_prints_the_findings_table(tmp_path, capsys):
