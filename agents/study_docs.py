@@ -125,8 +125,8 @@ def repeated_rows(text: str) -> list[int]:
             in_earlier = True
         elif in_earlier and _is_row(line):
             earlier.append((section, i))
-        elif in_earlier and not line.startswith("|") and line.strip() and i > 0 and lines[i - 1].startswith("|"):
-            in_earlier = False  # prose after the earlier table ends it
+        elif in_earlier and not line.startswith("|") and lines[i - 1].startswith("|"):
+            in_earlier = False  # the first line after the earlier table ends it: a later table is not earlier rows
     return [i for sec, i in earlier
             if generated.get(sec, {}).get(_base_label(_cells(lines[i])[0])) == _cells(lines[i])[1:]]
 

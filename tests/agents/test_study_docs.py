@@ -70,6 +70,10 @@ Earlier rows, not in the archive (kept as printed):
 
 prose after the table.
 
+| agent | seeds | score |
+|---|---|---|
+| SAC [k=5] w64 | 3 | 1.0 |
+
 # Group B
 
 Earlier rows, not in the archive:
@@ -83,7 +87,8 @@ Earlier rows, not in the archive:
 def test_earlier_rows_the_archive_repeats_exactly_are_found_and_only_those(tmp_path, monkeypatch):
     lines = _EARLIER_DOC.split("\n")
     # the SAC row equals its generated row once its note is set aside; RAVL differs in seeds; SAC-N has no
-    # generated row; group B's RAVL row equals group A's generated one, but in another section
+    # generated row; the table after the prose is not an earlier one; group B's RAVL row equals group A's
+    # generated one, but in another section
     assert [lines[i] for i in repeated_rows(_EARLIER_DOC)] == ["| SAC [k=5] w64 (to epoch 30) | 3 | 1.0 |"]
     doc = tmp_path / "doc.md"
     doc.write_text(_EARLIER_DOC)
