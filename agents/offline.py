@@ -71,7 +71,7 @@ class OfflineSpec:
     # states (`agents.offline_probe`; 0: off). A diagnostic: it changes nothing in training.
     probe_starts: int = 200
     probe_horizon: int = 500
-    # SACConfig(manual_critic_grad=True): the same losses with hand-derived gradients (~1.5x faster updates at
+    # SACConfig(manual_critic_grad=True): the same losses with hand-derived gradients (~1.4-1.5x faster updates at
     # N = 10, width 256; agents/common/critic_grads.py). Off by default: the runs in docs/ used autograd.
     manual_grad: bool = False
 

@@ -35,7 +35,7 @@ def add_parser(subparsers, command: str) -> None:
     p.add_argument("--critics", type=int, default=None, help="critic ensemble size N")
     p.add_argument("--eta", type=float, default=None, help="EDAC diversity weight")
     p.add_argument("--manual-grad", action="store_true",
-                   help="hand-derived critic and actor gradients: the same losses, ~1.5x faster updates at N = 10 "
+                   help="hand-derived critic and actor gradients: the same losses, ~1.4-1.5x faster updates at N = 10 "
                         "(agents/common/critic_grads.py; equal to autograd's to rounding, not bit for bit)")
     p.add_argument("--penalty-coef", type=float, default=None, help="MOPO's lambda (mopo only)")
     p.add_argument("--model-path", default=None, help="a learned model file instead of the shipped one")

@@ -57,9 +57,13 @@ def atomic_write_json(path: str | os.PathLike, obj, **dump_kwargs) -> Path:
 
 
 def atomic_torch_save(obj, path: str | os.PathLike) -> Path:
-    """`torch.save(obj)` to `path` atomically (torch imported only here, lazily)."""
+    """`torch.save(obj)` to `path` atomically and flushed to disk before the rename, as atomic_write_bytes
+    (torch imported only here, lazily)."""
     import torch
 
     with atomic_path(path) as tmp:
-        torch.save(obj, tmp)
+        with open(tmp, "wb") as f:
+            torch.save(obj, f)
+            f.flush()
+            os.fsync(f.fileno())
     return Path(path)
