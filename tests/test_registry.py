@@ -79,6 +79,8 @@ def test_pickle_roundtrip_mid_episode(env_id):
     o2, r2, *_ = clone.step(a)
     np.testing.assert_array_equal(o1, o2)
     assert r1 == r2
+    # the env's RNG travels with it: an unseeded reset draws the same start in both
+    np.testing.assert_array_equal(env.reset()[0], clone.reset()[0])
 
 
 @pytest.mark.parametrize("env_id", IDS)

@@ -39,6 +39,12 @@ def test_critic_ensemble_shapes_and_shared_vs_per_member_actions():
     q = critic(obs, act)
     assert q.shape == (3, 8)
     torch.testing.assert_close(critic(obs, act.expand(3, -1, -1)), q)
+    # per-member actions: member i scores its own actions
+    per = torch.randn(3, 8, 2)
+    q_per = critic(obs, per)
+    for i in range(3):
+        torch.testing.assert_close(q_per[i], critic(obs, per[i])[i])
+    assert not torch.allclose(q_per[1], critic(obs, per[0])[1])
 
 
 def test_actor_bounds_and_log_prob_matches_change_of_variables():

@@ -5,8 +5,6 @@ stops and resumes as if uninterrupted, and what a GPU run writes loads on a CPU-
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 import pytest
 import torch
@@ -16,7 +14,7 @@ from agents.gridworld import GridRunSpec, run_gridworld
 from agents.sac import SAC, SACConfig
 from eor_envs.evaluation import as_policy
 
-from .test_mbpo_gridworld import _rows
+from .test_mbpo_gridworld import _rows, interrupted_then_resumed
 from .test_sac import _batch as batch
 
 pytestmark = pytest.mark.skipif(not torch.cuda.is_available(), reason="torch sees no CUDA device")
@@ -53,11 +51,10 @@ def test_updates_are_finite_and_same_seed_reproducible(n, eta, manual):
     assert run() == first
 
 
-def test_a_gpu_run_resumes_exactly_and_its_files_load_on_the_cpu(tmp_path):
+def test_a_gpu_run_resumes_exactly_and_its_files_load_on_the_cpu(tmp_path, monkeypatch):
     spec = GridRunSpec(agent="ravl", num_critics=3, eta=1.0, epochs=3, **TINY)
     full = run_gridworld(spec, tmp_path / "full", device="cuda", resume=False)
-    run_gridworld(replace(spec, epochs=2), tmp_path / "cut", device="cuda", resume=False)
-    resumed = run_gridworld(spec, tmp_path / "cut", device="cuda", resume=True)
+    resumed = interrupted_then_resumed(spec, tmp_path / "cut", monkeypatch, device="cuda")
     assert _rows(resumed / "metrics.csv") == _rows(full / "metrics.csv")
     obs = np.random.default_rng(0).uniform(-10, 10, (64, 2)).astype(np.float32)
     np.testing.assert_array_equal(as_policy(full / "policy.pt")(obs), as_policy(full / "checkpoint.pt")(obs))

@@ -313,6 +313,14 @@ def test_the_optimal_policy_scores_100_for_any_goal(goal):
     starts = sample_starts(np.random.default_rng(5), 20_000, params)
     returns = undiscounted_return(lambda s: optimal_actions(s, params), starts, params)
     assert normalized_score(returns, params).mean() == pytest.approx(100.0, abs=0.5)
+    # the reference above is computed with the same optimal_actions: check them apart, by a plain greedy loop
+    # (a policy that ignored the goal would pass the score but not this)
+    s, ret, g = starts[:200].copy(), np.zeros(200), np.array(goal)
+    for _ in range(params.horizon):
+        ret += np.exp(-0.5 * ((s - g) ** 2).sum(1))
+        s = s + np.clip(g - s, -1, 1)
+    np.testing.assert_allclose(returns[:200], ret, rtol=1e-6)
+    np.testing.assert_allclose(s, np.broadcast_to(g, s.shape))
 
 
 def test_pending_estimates_the_time_left_from_like_archived_runs(tmp_path):

@@ -128,12 +128,36 @@ def test_same_seed_gives_identical_metrics(tmp_path):
     assert _rows(a / "metrics.csv") == _rows(b / "metrics.csv")
 
 
-def test_save_stop_resume_equals_uninterrupted(tmp_path):
+def interrupted_then_resumed(spec: GridRunSpec, out, monkeypatch, device: str = "cpu"):
+    """Run `spec` into `out`, killed during its last epoch (after the previous epoch's checkpoint), then start
+    it again; checks that the second start trained only that epoch and kept the earlier rows. Returns the dir."""
+    trained, kill, real_epoch = [], [True], MBPO.train_epoch
+
+    def killed_in_last_epoch(self, *args, **kwargs):
+        if self.epoch == spec.epochs - 1 and kill[0]:
+            raise KeyboardInterrupt  # the session's hard end, mid-epoch
+        trained.append(self.epoch + 1)
+        return real_epoch(self, *args, **kwargs)
+
+    monkeypatch.setattr(MBPO, "train_epoch", killed_in_last_epoch)
+    with pytest.raises(KeyboardInterrupt):
+        run_gridworld(spec, out, device=device, resume=False)
+    cut = out / spec.run_name
+    assert trained == list(range(1, spec.epochs)) and not (cut / "policy.pt").exists()  # stopped unfinished
+    earlier = (cut / "metrics.csv").read_text()
+    trained.clear()
+    kill[0] = False
+    resumed = run_gridworld(spec, out, device=device, resume=True)
+    assert trained == [spec.epochs]  # only the missing epoch was trained again, from the checkpoint
+    assert (resumed / "metrics.csv").read_text().startswith(earlier)  # the earlier rows (timings too) kept
+    return resumed
+
+
+def test_save_stop_resume_equals_uninterrupted(tmp_path, monkeypatch):
+    """A run killed during epoch 3 and started again ends with the uninterrupted run's metrics."""
     spec = GridRunSpec(agent="ravl", num_critics=3, eta=1.0, epochs=3, **TINY)
     full = run_gridworld(spec, tmp_path / "full", resume=False)
-    from dataclasses import replace
-    run_gridworld(replace(spec, epochs=2), tmp_path / "cut", resume=False)  # "stopped" after epoch 2
-    resumed = run_gridworld(spec, tmp_path / "cut", resume=True)
+    resumed = interrupted_then_resumed(spec, tmp_path / "cut", monkeypatch)
     assert _rows(resumed / "metrics.csv") == _rows(full / "metrics.csv")
 
 

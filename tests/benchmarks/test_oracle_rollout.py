@@ -116,8 +116,14 @@ def test_oracle_env_vs_raw_rollout_vs_gymnasium(benchmark, pool_states, n):
         return out
 
     benchmark.group = f"hopper k={K} n={n}"
-    obs, _, _, trunc, info = benchmark.pedantic(rollouts, setup=setup, rounds=3, iterations=1)
+    obs, _, term, trunc, info = benchmark.pedantic(rollouts, setup=setup, rounds=3, iterations=1)
     assert np.isfinite(obs).all() and not info["diverged"].any()
+    # the raw call the env is timed against makes the same transitions: its final states equal the env's for
+    # every rollout that did not terminate (a terminated one stays frozen in the env, the raw call goes on)
+    spec, going = get_task(TASK), ~term
+    raw_final = raw()[:, -1, 1:1 + spec.nq + spec.nv]
+    assert going.any()
+    np.testing.assert_allclose(env.states[going], raw_final[going], rtol=0, atol=1e-9)
     oracle = n * K / benchmark.stats.stats.median if not benchmark.disabled else n * K / _timed(rollouts)
     raw_rate, gym_rate = n * K / np.median(raw_s), gym_steps / np.median(gym_s)
     benchmark.extra_info.update({

@@ -132,10 +132,30 @@ def test_reference_returns_and_normalized_score():
         values.normalized_score([1.0], GridWorldParams(goal=(0.0, 0.0)))
 
 
+def test_reference_returns_match_a_loop_written_apart_from_the_package():
+    """OPTIMAL_RETURN and RANDOM_RETURN recomputed without eor's code: the greedy policy s += clip(g - s, -1, 1)
+    over a midpoint grid of mu0 = U([-2, 2]^2) (a smooth integrand: the grid mean is the integral to ~1e-4), and
+    uniform random actions by Monte Carlo; reward exp(-0.5 |s - g|^2) at the state the action is taken in, H = 30."""
+    goal, horizon = np.array([4.0, 8.0]), 30
+    mid = -2 + 4 * (np.arange(400) + 0.5) / 400
+    s = np.stack(np.meshgrid(mid, mid), -1).reshape(-1, 2)
+    ret = np.zeros(len(s))
+    for _ in range(horizon):
+        ret += np.exp(-0.5 * ((s - goal) ** 2).sum(1))
+        s = s + np.clip(goal - s, -1, 1)
+    assert abs(ret.mean() - values.OPTIMAL_RETURN) < 1e-3
+    rng = np.random.default_rng(2024)
+    s, ret = rng.uniform(-2, 2, (200_000, 2)), np.zeros(200_000)
+    for _ in range(horizon):
+        ret += np.exp(-0.5 * ((s - goal) ** 2).sum(1))
+        s = s + rng.uniform(-1, 1, s.shape)
+    assert abs(ret.mean() - values.RANDOM_RETURN) < 5 * ret.std() / np.sqrt(len(ret)) + 5e-4
+
+
 def test_params_are_validated():
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="max_step"):
         GridWorldParams(max_step=0.0)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="start_low"):
         GridWorldParams(start_low=(1.0, 1.0), start_high=(0.0, 0.0))
     with pytest.raises(ValueError, match="k must be >= 1"):
         core.edge_of_reach(np.zeros((1, 2)), 0)

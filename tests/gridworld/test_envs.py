@@ -99,8 +99,10 @@ def test_rollout_env_with_custom_start_samplers():
                        starts=BoxStarts([5.0, 5.0], [6.0, 6.0]))
     obs, _ = box.reset(seed=0)
     assert np.all((obs >= 5) & (obs <= 6))
-    nxt, *_, info = box.step(np.ones((500, 2)))
-    assert not info["edge_of_reach"].any()  # labels are relative to the sampler's box
+    labels = [box.step(np.ones((500, 2)))[-1]["edge_of_reach"] for _ in range(3)]
+    # relative to the sampler's box, 3 steps of +1 end 2-3 beyond it: edge of the 3-step reach set, which the
+    # first two steps are not; relative to mu0's box [-2, 2]^2 those states would lie beyond any 3-step reach
+    assert not labels[0].any() and not labels[1].any() and labels[2].all()
     fixed = np.array([[0.0, 1.0], [2.0, 3.0]])
     arr = gym.make_vec("eor/GridWorldRollout-v0", num_envs=50, starts=ArrayStarts(fixed))
     obs, info = arr.reset(seed=0)

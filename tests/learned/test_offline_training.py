@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pytest
 
+from agents.mbpo import MBPO
 from agents.offline import ALGOS, TABLE5, OfflineSpec, final_scores, train_offline
 from eor_envs.evaluation import evaluate
 
@@ -44,14 +45,18 @@ def _rows(run):
         return [{k: v for k, v in r.items() if k not in ("wall_s", "cpu_s", "collect_s")} for r in csv.DictReader(f)]
 
 
-def test_same_seed_same_metrics_and_resume_extends(dataset, tiny_model, tmp_path):
+def test_same_seed_same_metrics_and_resume_extends(dataset, tiny_model, tmp_path, monkeypatch):
     a = train_offline(_spec("mopo", tiny_model), tmp_path / "a")
     b = train_offline(_spec("mopo", tiny_model), tmp_path / "b")
     assert _rows(a) == _rows(b)
     assert _rows(train_offline(_spec("mopo", tiny_model, seed=1), tmp_path / "b")) != _rows(a)
+    first_two, trained, real_epoch = (a / "metrics.csv").read_text(), [], MBPO.train_epoch
+    monkeypatch.setattr(MBPO, "train_epoch",
+                        lambda self, *args, **kw: trained.append(self.epoch + 1) or real_epoch(self, *args, **kw))
     longer = train_offline(_spec("mopo", tiny_model, epochs=3), tmp_path / "a")  # same run dir, extended
     assert longer == a and len(final_scores(a)) == 3
-    assert _rows(a)[:2] == _rows(b)
+    assert trained == [3]  # from the checkpoint: only the new epoch was trained
+    assert (a / "metrics.csv").read_text().startswith(first_two)  # epochs 1-2's rows (timings too) kept
 
 
 def test_a_run_dir_with_other_settings_is_not_continued(dataset, tiny_model, tmp_path):

@@ -53,6 +53,7 @@ def test_each_member_keeps_its_best_weights(episodes):
     cfg = dataclasses.replace(TINY_CONFIG, lr=3e-2, max_epochs=6, improvement_threshold=0.0)
     result = train_ensemble(_transitions(episodes), cfg)
     per_epoch = np.array([r["holdout_mse"] for r in result.history])
+    assert (per_epoch.argmin(axis=0) != len(per_epoch) - 1).any(), "premise: some member's best is not its last"
     np.testing.assert_allclose(result.holdout_mse, per_epoch.min(axis=0), rtol=1e-5)
 
 
@@ -69,7 +70,9 @@ def test_resumed_training_equals_uninterrupted(episodes, tmp_path):
     with pytest.raises(KeyboardInterrupt):
         train_ensemble(tr, cfg, checkpoint_path=ckpt, callback=interrupt)
     assert ckpt.exists()
-    resumed = train_ensemble(tr, cfg, checkpoint_path=ckpt)
+    seen = []
+    resumed = train_ensemble(tr, cfg, checkpoint_path=ckpt, callback=lambda record: seen.append(record["epoch"]))
+    assert seen == [3, 4]  # it went on from epoch 2's checkpoint, not from scratch
     assert not ckpt.exists()  # removed once training finished
     assert len(resumed.history) == 4
     for k, v in straight.model.state_dict().items():
