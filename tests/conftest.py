@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import warnings
 
 import pytest
 
@@ -21,8 +22,14 @@ def expect_bf16_emulation():
     RuntimeWarning of `eor_envs.hardware` on a CPU that only emulates bf16 matmuls, and nothing elsewhere."""
     from eor_envs.hardware import cpu_has_native_bf16
 
+    @contextlib.contextmanager
+    def no_emulation_warning():
+        with warnings.catch_warnings():
+            warnings.filterwarnings("error", message=".*emulated.*", category=RuntimeWarning)
+            yield
+
     def ctx():
         if cpu_has_native_bf16():
-            return contextlib.nullcontext()
+            return no_emulation_warning()
         return pytest.warns(RuntimeWarning, match="emulated")
     return ctx
