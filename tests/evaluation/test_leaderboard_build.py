@@ -44,7 +44,8 @@ def test_build_is_deterministic_and_order_independent(make_submission_dict):
 
 def test_cells_are_mean_and_std_over_seeds(make_submission_dict):
     sub = make_submission_dict()
-    x = seed_scores(sub)
+    x = np.mean(sub["normalized_scores"], axis=1)  # each seed's mean over its episodes, computed here
+    np.testing.assert_allclose(seed_scores(sub), x)
     text = build_markdown([sub], load_paper_reference(PAPER))
     assert f"| eor/gridworld/random-v0 | {x.mean():.1f} ± {x.std():.1f} (n=3) |" in text
     assert "1k steps, 50 rollouts, dynamics: true" in text
