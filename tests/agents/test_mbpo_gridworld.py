@@ -187,3 +187,23 @@ def test_a_run_records_its_thread_count_and_repeats_at_it(tmp_path):
     stored = json.loads((a / "spec.json").read_text())
     assert (stored["threads"], stored["device"]) == (2, "cpu")
     assert GridRunSpec.from_json(stored) == spec
+
+
+@pytest.mark.slow  # ~15 s on a free core
+def test_sac_learns_the_grid_world_through_the_rollout_loop(tmp_path):
+    """The whole loop learns when the task is learnable: goal (2, 4) inside the 5-step reach box, alpha fixed
+    at 0.1 (the study's settings where SAC learns, at a small budget: 2,000 rollouts and 300 updates per epoch,
+    2 x 32 networks). Seeds 0-2 reached ~26 (the optimal policy's return from mu0 for this goal) by epoch 8-9;
+    the test asks 90 % of it by epoch 12 in seed 0."""
+    from eor_envs.gridworld.core import GridWorldParams
+    from eor_envs.gridworld.values import estimate_reference_returns
+
+    spec = GridRunSpec(agent="sac", k=5, goal=(2.0, 4.0), hidden=32, layers=2, num_rollouts=2000,
+                       updates_per_epoch=300, epochs=12, lr=1e-3, alpha=0.1, diag_every=100, checkpoint_every=100)
+    run = run_gridworld(spec, tmp_path, resume=False)
+    with open(run / "metrics.csv", newline="") as f:
+        returns = [float(r["return_mean"]) for r in csv.DictReader(f)]
+    optimal, random = (estimate_reference_returns(20_000, params=GridWorldParams(goal=spec.goal))[p][0]
+                       for p in ("optimal", "random"))
+    assert returns[0] < 0.2 * optimal  # it starts far from the optimum...
+    assert returns[-1] > 0.9 * optimal > 10 * random  # ...and ends near it
