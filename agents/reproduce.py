@@ -263,9 +263,9 @@ def reproduce_gridworld(args) -> int:
     from .gridworld_plots import load_runs
 
     out = Path(args.out)
-    if args.jobs < 1 or args.threads < 1:
-        raise SystemExit(f"error: --jobs and --threads take a count >= 1 (got --jobs {args.jobs}, "
-                         f"--threads {args.threads})")
+    reads_out = args.summarize or args.verdicts or args.archive or args.pending
+    if reads_out and not args.pending and not out.is_dir():
+        raise SystemExit(f"error: no run directory {out} (--out: where the runs to read are)")
     if args.summarize:
         print(summarize(out))
         return 0

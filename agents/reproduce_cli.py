@@ -4,7 +4,21 @@ from __future__ import annotations
 
 import argparse
 
+from eor_envs.cli import count, nonnegative
+
 from . import reproduce
+from .gridworld import AGENTS
+
+
+def _agents(text: str) -> str:
+    """--agents: a comma-separated subset of sac,oracle,ravl."""
+    names = text.split(",")
+    if unknown := [a for a in names if a not in AGENTS]:
+        raise argparse.ArgumentTypeError(f"unknown agent(s) {', '.join(map(repr, unknown))}: choose from "
+                                         f"{','.join(AGENTS)}")
+    if len(set(names)) != len(names):
+        raise argparse.ArgumentTypeError(f"an agent is named twice in {text!r}")
+    return text
 
 
 def add_parser(subparsers, command: str) -> None:
@@ -12,17 +26,18 @@ def add_parser(subparsers, command: str) -> None:
                               description=reproduce.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("experiment", choices=["gridworld"])
     p.add_argument("--preset", choices=[*sorted(reproduce.PRESETS), "study"], default="demo")
-    p.add_argument("--seeds", type=int, default=None, help="seeds per agent (default: preset)")
-    p.add_argument("--agents", default="sac,oracle,ravl", help="comma-separated subset of sac,oracle,ravl")
-    p.add_argument("--epochs", type=int, default=None)
-    p.add_argument("--k", type=int, default=None, help="rollout length (default: preset)")
-    p.add_argument("--hidden", type=int, default=None)
-    p.add_argument("--rollouts", type=int, default=None, help="rollouts per epoch")
-    p.add_argument("--updates", type=int, default=None, help="updates per epoch")
-    p.add_argument("--ravl-critics", type=int, default=None)
-    p.add_argument("--ravl-eta", type=float, default=None)
-    p.add_argument("--jobs", type=int, default=2, help="runs in parallel (one process each)")
-    p.add_argument("--threads", type=int, default=1,
+    p.add_argument("--seeds", type=count(), default=None, help="seeds per agent (default: preset)")
+    p.add_argument("--agents", type=_agents, default="sac,oracle,ravl",
+                   help="comma-separated subset of sac,oracle,ravl")
+    p.add_argument("--epochs", type=count(), default=None)
+    p.add_argument("--k", type=count(), default=None, help="rollout length (default: preset)")
+    p.add_argument("--hidden", type=count(), default=None)
+    p.add_argument("--rollouts", type=count(), default=None, help="rollouts per epoch")
+    p.add_argument("--updates", type=count(), default=None, help="updates per epoch")
+    p.add_argument("--ravl-critics", type=count(2), default=None)
+    p.add_argument("--ravl-eta", type=nonnegative, default=None)
+    p.add_argument("--jobs", type=count(), default=2, help="runs in parallel (one process each)")
+    p.add_argument("--threads", type=count(), default=1,
                    help="torch threads per run (default 1: one core each); --jobs 1 --threads 2 puts one long run "
                         "on two cores (RAVL at --preset paper's width 256: ~60 s per epoch on 2 free cores). "
                         "Reproducible at a given count; RAVL's numbers differ in the last bits between counts")

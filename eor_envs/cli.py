@@ -7,7 +7,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import math
 import os
+import pickle
 import sys
 
 # command -> module defining add_parser(subparsers, command); `args.func(args)` runs the command.
@@ -20,6 +22,43 @@ COMMANDS = {
     "leaderboard": "eor_envs.leaderboard",
     "model": "eor_envs.learned.cli",
 }
+
+
+def count(minimum: int = 1):
+    """An argparse type: an int >= minimum (`--epochs 0` is refused up front, not read as 'the default')."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {value}")
+        return value
+    parse.__name__ = f"integer >= {minimum}"
+    return parse
+
+
+def nonnegative(text: str) -> float:
+    """An argparse type: a finite float >= 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
+    return value
+
+
+# What a user's bad input raises deep inside a command (a file that is not a checkpoint, a results file
+# without a field, an output path that is a directory, a policy of the wrong input size): main() prints its
+# message as the command's error instead of a traceback; EOR_TRACEBACK=1 shows the traceback.
+USER_ERRORS = (ValueError, OSError, KeyError, RuntimeError, EOFError, pickle.UnpicklingError)
+
+
+def _message(err: BaseException) -> str:
+    if isinstance(err, KeyError):
+        return f"missing key {err.args[0]!r}" if err.args else "missing key"
+    return f"{type(err).__name__}: {err}" if isinstance(err, OSError | RuntimeError | EOFError) else str(err)
 
 
 def build_parser(argv: list[str]) -> argparse.ArgumentParser:
@@ -55,6 +94,12 @@ def main(argv: list[str] | None = None) -> int:
         # the interpreter's own final flush does not print a traceback; 141 = 128 + SIGPIPE, the shell's code.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141
+    except USER_ERRORS as err:
+        if os.environ.get("EOR_TRACEBACK"):
+            raise
+        print(f"eor {args.command}: error: {_message(err)}\n(EOR_TRACEBACK=1 shows where it was raised)",
+              file=sys.stderr)
+        return 2
     return code
 
 

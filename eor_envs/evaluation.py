@@ -370,6 +370,9 @@ def _run(args) -> int:
     if os.getcwd() not in sys.path:
         sys.path.insert(0, os.getcwd())  # so that --policy mymodule:attr finds the user's own files
     policy = args.policy[0] if len(args.policy) == 1 else args.policy
+    if args.json not in (None, "-") and os.path.isdir(args.json):  # refused before the evaluation, not after it
+        print(f"eor evaluate: error: --json {args.json} is a directory; give a file path", file=sys.stderr)
+        return 2
     try:
         result = evaluate(policy, args.env_id, args.dataset_id, args.episodes, args.seeds,
                           args.num_envs, progress=not args.no_progress)

@@ -159,7 +159,12 @@ def _build(args) -> int:
 
 
 def _validate(args) -> int:
+    if not args.files and not Path(args.submissions_dir).is_dir():
+        print(f"eor leaderboard validate: error: no submissions directory {args.submissions_dir}", file=sys.stderr)
+        return 2
     files = args.files or sorted(p for p in Path(args.submissions_dir).glob("*.json"))
+    if not files:
+        print(f"no submission files (*.json) in {args.submissions_dir}: nothing to validate")
     bad = 0
     for path in files:
         try:

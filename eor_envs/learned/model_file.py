@@ -57,7 +57,12 @@ def load_model(path: str | os.PathLike) -> SavedModel:
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise FileNotFoundError(f"no learned model at {path}; train one with `eor model train --dataset ID`")
-    blob = torch.load(path, weights_only=True)
+    try:
+        blob = torch.load(path, weights_only=True)
+    except Exception as err:  # random bytes, a truncated file, a pickle of other objects: all say the same
+        # (torch's own text suggests weights_only=False, which a file of unknown origin must not get)
+        raise ValueError(f"{path} is not an eor learned-model file (format {MODEL_FORMAT}): torch.load "
+                         f"could not read it ({type(err).__name__})") from err
     if not isinstance(blob, dict) or blob.get("format") != MODEL_FORMAT:
         raise ValueError(f"{path} is not an eor learned-model file (format {MODEL_FORMAT})")
     model = GaussianEnsemble(EnsembleConfig.from_dict(blob["config"]))

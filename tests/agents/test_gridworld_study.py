@@ -213,7 +213,7 @@ def test_runs_finished_in_the_archive_are_neither_pending_nor_trained_again(tmp_
     assert build_parser(argv).parse_args(argv).finished_in == "results/gridworld"  # the repository's archive
 
 
-def test_workers_and_runs_take_the_thread_count_given(tmp_path, monkeypatch):
+def test_workers_and_runs_take_the_thread_count_given(tmp_path, monkeypatch, capsys):
     """`--threads T`: each run a study worker trains gets T torch threads; a count below 1 is refused."""
     seen = []
     def train(spec, out, **kwargs):
@@ -223,11 +223,11 @@ def test_workers_and_runs_take_the_thread_count_given(tmp_path, monkeypatch):
     monkeypatch.setattr(study_runner, "run_gridworld", train)
     first = study_specs()[0][1].run_name
     assert study_runner.run_worker(tmp_path, only=[first], threads=2) == 1 and seen == [2]
-    for bad in (["--threads", "0"], ["--jobs", "0"]):
-        argv = ["reproduce", "gridworld", "--preset", "study", "--out", str(tmp_path / "x"), *bad]
-        args = build_parser(argv).parse_args(argv)
-        with pytest.raises(SystemExit, match="--jobs and --threads take a count >= 1"):
-            args.func(args)
+    for flag in ("--threads", "--jobs"):
+        argv = ["reproduce", "gridworld", "--preset", "study", "--out", str(tmp_path / "x"), flag, "0"]
+        with pytest.raises(SystemExit):
+            build_parser(argv).parse_args(argv)
+        assert f"argument {flag}: must be >= 1, got 0" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
 
 

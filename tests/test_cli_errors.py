@@ -1,0 +1,68 @@
+"""Bad input to the `eor` command gets a clear error naming the problem, exit code 2, no traceback, and
+nothing written: counts refused by argparse before any run starts, user errors raised deep in a command
+reported by `eor_envs.cli.main`, and paths checked before the work that would write to them."""
+
+from __future__ import annotations
+
+import argparse
+
+import pytest
+
+from eor_envs.cli import count, main, nonnegative
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--epochs", "0"], "argument --epochs: must be >= 1, got 0"),  # 0 once meant "the preset's default"
+    (["--seeds", "-1"], "argument --seeds: must be >= 1, got -1"),
+    (["--k", "-1"], "argument --k: must be >= 1, got -1"),
+    (["--hidden", "x"], "argument --hidden: expected an integer, got 'x'"),
+    (["--ravl-critics", "1"], "argument --ravl-critics: must be >= 2, got 1"),
+    (["--ravl-eta", "nan"], "argument --ravl-eta: must be a finite number >= 0, got nan"),
+    (["--agents", "sac,foo"], "argument --agents: unknown agent(s) 'foo': choose from sac,oracle,ravl"),
+    (["--agents", "sac,sac"], "an agent is named twice"),
+])
+def test_reproduce_refuses_bad_counts_before_any_run_starts(tmp_path, capsys, argv, message):
+    with pytest.raises(SystemExit) as exit_:
+        main(["reproduce", "gridworld", "--out", str(tmp_path / "runs"), *argv])
+    assert exit_.value.code == 2 and message in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists()
+
+
+def test_reading_views_name_a_missing_run_directory(tmp_path):
+    for view in ("--summarize", "--verdicts"):
+        with pytest.raises(SystemExit, match="no run directory .*nowhere"):
+            main(["reproduce", "gridworld", view, "--out", str(tmp_path / "nowhere")])
+
+
+def test_a_user_error_deep_in_a_command_is_reported_without_a_traceback(tmp_path, capsys, monkeypatch):
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(bytes(range(256)))
+    assert main(["model", "eval", "--model", str(junk)]) == 2
+    err = capsys.readouterr().err
+    assert "junk.pt is not an eor learned-model file" in err and "Traceback" not in err
+    assert main(["datasets", "info", "eor/nope-v0"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("eor datasets: error: unknown eor dataset id 'eor/nope-v0'") and "EOR_TRACEBACK=1" in err
+    monkeypatch.setenv("EOR_TRACEBACK", "1")  # the traceback, for whoever debugs it
+    with pytest.raises(ValueError, match="unknown eor dataset id"):
+        main(["datasets", "info", "eor/nope-v0"])
+
+
+def test_paths_are_checked_before_the_work(tmp_path, capsys):
+    (tmp_path / "adir").mkdir()
+    rc = main(["evaluate", "--policy", "eor_envs.gridworld.values:optimal_policy", "--env", "eor/GridWorld-v0",
+               "--episodes", "2", "--no-progress", "--json", str(tmp_path / "adir")])
+    out, err = capsys.readouterr()
+    assert rc == 2 and "is a directory" in err and "normalized score" not in out  # refused, not evaluated first
+    assert main(["leaderboard", "validate", "--submissions-dir", str(tmp_path / "none")]) == 2
+    assert "no submissions directory" in capsys.readouterr().err
+    assert main(["leaderboard", "validate", "--submissions-dir", str(tmp_path / "adir")]) == 0
+    assert "nothing to validate" in capsys.readouterr().out
+
+
+def test_the_argument_types():
+    assert count()("3") == 3 and count(2)("2") == 2 and nonnegative("0") == 0.0 and nonnegative("1e-3") == 1e-3
+    for parse, text in ((count(), "0"), (count(2), "1"), (count(), "1.5"), (nonnegative, "-1"),
+                        (nonnegative, "inf"), (nonnegative, "x")):
+        with pytest.raises(argparse.ArgumentTypeError):
+            parse(text)
