@@ -18,6 +18,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from eor_envs.cli import count
+
 
 def add_parser(subparsers, command: str) -> None:
     from .offline import ALGOS
@@ -26,13 +28,13 @@ def add_parser(subparsers, command: str) -> None:
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("algo", nargs="?", choices=ALGOS)
     p.add_argument("--dataset", help="an eor MuJoCo dataset id, e.g. eor/hopper/medium-v0")
-    p.add_argument("--seeds", type=int, nargs="+", default=[0])
+    p.add_argument("--seeds", type=count(0), nargs="+", default=[0])
     p.add_argument("--epochs", type=int, default=50)
     p.add_argument("--updates", type=int, default=1000, help="gradient updates per epoch")
     p.add_argument("--rollouts", type=int, default=50_000, help="rollouts per epoch (model-based algorithms)")
     p.add_argument("--k", type=int, default=None, help="rollout length (default: the algorithm's)")
     p.add_argument("--real-ratio", type=float, default=None, help="share of each batch from the dataset")
-    p.add_argument("--critics", type=int, default=None, help="critic ensemble size N")
+    p.add_argument("--critics", type=count(1), default=None, help="critic ensemble size N")
     p.add_argument("--eta", type=float, default=None, help="EDAC diversity weight")
     p.add_argument("--manual-grad", action="store_true",
                    help="hand-derived critic and actor gradients: the same losses, ~1.4-1.5x faster updates at N = 10 "
@@ -43,11 +45,11 @@ def add_parser(subparsers, command: str) -> None:
     p.add_argument("--eval-episodes", type=int, default=10)
     p.add_argument("--out", default="runs/offline")
     p.add_argument("--device", default="cpu")
-    p.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    p.add_argument("--threads", type=count(), default=1, help="torch CPU threads")
     p.add_argument("--no-resume", action="store_true")
     p.add_argument("--probe", nargs="+", metavar="RUN_DIR",
                    help="only compare each run's critic with the true values of its policy (agents.offline_probe)")
-    p.add_argument("--probe-starts", type=int, default=None,
+    p.add_argument("--probe-starts", type=count(), default=None,
                    help="dataset states the probe starts from (default 1000 with --probe; while training, "
                         "200 at every evaluation; 0: no probe)")
     p.add_argument("--json", default=None, metavar="FILE",
@@ -79,6 +81,12 @@ def _probe(args) -> int:
 def _run(args) -> int:
     from .offline import OfflineSpec, final_scores, train_offline
 
+    if args.json and not args.probe:
+        print("eor train: --json goes with --probe (it writes the probes)", file=sys.stderr)
+        return 2
+    if args.probe and args.plot:
+        print("eor train: --probe and --plot are two views: give one", file=sys.stderr)
+        return 2
     if args.probe:
         return _probe(args)
     if args.plot:
@@ -93,6 +101,10 @@ def _run(args) -> int:
         return 0
     if args.algo is None or args.dataset is None:
         print("eor train: give an algorithm and --dataset (or --probe RUN_DIR)", file=sys.stderr)
+        return 2
+    if len(set(args.seeds)) != len(args.seeds):
+        print(f"eor train: --seeds names a seed twice ({' '.join(map(str, args.seeds))}): one run dir each",
+              file=sys.stderr)
         return 2
     try:
         specs = [OfflineSpec(algo=args.algo, dataset_id=args.dataset, seed=s, epochs=args.epochs,

@@ -91,6 +91,11 @@ def check_env_and_dataset(env_id: str | None, dataset_id: str | None) -> str:
     if not isinstance(env_id, str) or not env_id:
         raise ValueError(f"env_id must be a non-empty string, got {env_id!r}")
     if env_id.startswith("eor/") and env_id != GRIDWORLD_ENV_ID:
+        import gymnasium as gym
+
+        if env_id not in gym.registry:
+            raise ValueError(f"unknown env id {env_id!r}; evaluation runs on {GRIDWORLD_ENV_ID} or the MuJoCo "
+                             "-v5 envs (Hopper-v5, HalfCheetah-v5, Walker2d-v5)")
         raise ValueError(f"{env_id!r} is a training env (k-step rollouts or a learned model); evaluation "
                          f"always runs on the real env: {GRIDWORLD_ENV_ID} or the MuJoCo -v5 envs")
     if dataset_id is not None and eval_env_for_dataset(dataset_id) != env_id:

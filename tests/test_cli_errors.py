@@ -66,3 +66,22 @@ def test_the_argument_types():
                         (nonnegative, "inf"), (nonnegative, "x")):
         with pytest.raises(argparse.ArgumentTypeError):
             parse(text)
+
+
+def test_train_refuses_repeated_seeds_and_views_without_their_partner(tmp_path, capsys):
+    base = ["train", "bc", "--dataset", "eor/hopper/random-v0", "--out", str(tmp_path / "runs")]
+    assert main([*base, "--seeds", "1", "1"]) == 2 and "names a seed twice" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main([*base, "--seeds", "-1"])
+    assert "argument --seeds: must be >= 0, got -1" in capsys.readouterr().err
+    assert main([*base, "--json", str(tmp_path / "p.json")]) == 2
+    assert "--json goes with --probe" in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists() and not (tmp_path / "p.json").exists()
+
+
+def test_evaluate_names_an_unknown_eor_id_apart_from_a_training_env(capsys):
+    policy = ["--policy", "eor_envs.gridworld.values:optimal_policy", "--no-progress"]
+    assert main(["evaluate", *policy, "--env", "eor/Foo-v0"]) == 2
+    assert "unknown env id 'eor/Foo-v0'" in capsys.readouterr().err
+    assert main(["evaluate", *policy, "--env", "eor/GridWorldRollout-v0"]) == 2
+    assert "is a training env" in capsys.readouterr().err
