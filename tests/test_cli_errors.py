@@ -85,3 +85,12 @@ def test_evaluate_names_an_unknown_eor_id_apart_from_a_training_env(capsys):
     assert "unknown env id 'eor/Foo-v0'" in capsys.readouterr().err
     assert main(["evaluate", *policy, "--env", "eor/GridWorldRollout-v0"]) == 2
     assert "is a training env" in capsys.readouterr().err
+
+
+def test_a_bad_paper_reference_file_is_named(tmp_path, capsys):
+    (tmp_path / "subs").mkdir()
+    (tmp_path / "bad.json").write_text("garbage")
+    assert main(["leaderboard", "build", "--paper-reference", str(tmp_path / "bad.json"),
+                 "--submissions-dir", str(tmp_path / "subs"), "--output", str(tmp_path / "lb.md")]) == 2
+    assert "bad.json: not a paper-reference JSON file" in capsys.readouterr().err
+    assert not (tmp_path / "lb.md").exists()

@@ -94,7 +94,12 @@ def _track_section(track: str, subs: list[dict]) -> list[str]:
 
 def load_paper_reference(path: str | os.PathLike) -> dict:
     """The paper's published table (a data file in leaderboard/), shape-checked."""
-    ref = json.loads(Path(path).read_text(encoding="utf-8"), parse_constant=_no_constants)
+    try:
+        ref = json.loads(Path(path).read_text(encoding="utf-8"), parse_constant=_no_constants)
+    except (ValueError, UnicodeDecodeError) as err:  # JSONDecodeError is a ValueError: say which file
+        raise ValueError(f"{path}: not a paper-reference JSON file: {err}") from None
+    if not isinstance(ref, dict) or not isinstance(ref.get("tables"), list):
+        raise ValueError(f"{path}: a paper-reference file is an object with a 'tables' list")
     for t, table in enumerate(ref["tables"]):
         for row in table["rows"]:
             if len(row) != len(table["columns"]) + 1:
