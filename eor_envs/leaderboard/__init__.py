@@ -52,6 +52,15 @@ def make_submission(results: list[dict], algorithm: str, track: str, code_versio
                 raise SubmissionError(key, f"missing from evaluation result {i}")
             if r[key] != first[key]:
                 raise SubmissionError(key, f"evaluation results disagree: {first[key]!r} vs {r[key]!r}")
+    for i, r in enumerate(results):  # the per-seed fields are joined below: each must be there, as a list
+        for key in ("seeds", "returns"):
+            if key not in r:
+                raise SubmissionError(key, f"missing from evaluation result {i}")
+            if not isinstance(r[key], list):
+                raise SubmissionError(key, f"must be a list in evaluation result {i}, got {type(r[key]).__name__}")
+        if r.get("normalized_scores") is not None and not isinstance(r["normalized_scores"], list):
+            raise SubmissionError("normalized_scores", f"must be a list in evaluation result {i}, got "
+                                  f"{type(r['normalized_scores']).__name__}")
     if first["reference_scores"] is None or any(r.get("normalized_scores") is None for r in results):
         raise SubmissionError("normalized_scores", "the evaluation has no normalized scores; evaluate MuJoCo "
                               "policies with --dataset so that the reference scores are known")

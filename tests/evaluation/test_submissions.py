@@ -134,6 +134,12 @@ def test_results_to_merge_must_agree(make_submission_dict):
     c = evaluate(optimal_policy, "eor/GridWorld-v0", episodes=3, seeds=[1]).to_dict()
     merged = make_submission([a, c], "X", "gridworld", "v", 0, 0, "true", "CPU")
     assert merged["seeds"] == [0, 1] and merged["dataset_id"] is None
+    for key, value, words in (("returns", None, "field 'returns': missing from evaluation result 1"),
+                              ("returns", "abc", "field 'returns': must be a list in evaluation result 1, got str"),
+                              ("seeds", 3, "field 'seeds': must be a list")):
+        bad = {k: v for k, v in c.items() if k != key} if value is None else {**c, key: value}
+        with pytest.raises(SubmissionError, match=words):
+            make_submission([a, bad], "X", "gridworld", "v", 0, 0, "true", "CPU")
     assert merged["date"] == dt.datetime.now(dt.timezone.utc).date().isoformat()
 
 
