@@ -94,3 +94,12 @@ def test_a_bad_paper_reference_file_is_named(tmp_path, capsys):
                  "--submissions-dir", str(tmp_path / "subs"), "--output", str(tmp_path / "lb.md")]) == 2
     assert "bad.json: not a paper-reference JSON file" in capsys.readouterr().err
     assert not (tmp_path / "lb.md").exists()
+
+
+def test_model_train_refuses_a_non_mujoco_dataset_and_more_elites_than_members(tmp_path, capsys):
+    assert main(["model", "train", "--dataset", "eor/gridworld/random-v0", "--out", str(tmp_path / "m.pt")]) == 2
+    assert "not a MuJoCo dataset id" in capsys.readouterr().err
+    assert main(["model", "train", "--dataset", "eor/hopper/medium-v0", "--members", "3", "--elites", "5",
+                 "--out", str(tmp_path / "m.pt")]) == 2
+    assert "need 1 <= num_elites <= num_members, got 5 elites of 3 members" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())

@@ -76,7 +76,11 @@ def _train(args: argparse.Namespace) -> int:
         from ..data.ids import MUJOCO_IDS
         ids = [i for i in MUJOCO_IDS if not shipped_model_path(i).exists()]
     else:
+        from ..data.ids import MUJOCO_IDS
         ids = list(args.dataset)
+        if other := [i for i in ids if i not in MUJOCO_IDS]:
+            raise ValueError(f"{', '.join(other)}: not a MuJoCo dataset id (the models are of MuJoCo dynamics; "
+                             f"ids: {', '.join(MUJOCO_IDS)})")
     if (args.out or args.checkpoint) and len(ids) != 1:
         raise SystemExit("eor model train: --out and --checkpoint need exactly one --dataset")
     for dataset_id in ids:

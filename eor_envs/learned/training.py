@@ -54,6 +54,11 @@ class TrainConfig:
                              f"{self.holdout_fraction}, {self.max_holdout}")
         if self.max_epochs is not None and self.max_epochs < 1:
             raise ValueError(f"max_epochs must be None or >= 1, got {self.max_epochs}")
+        if not 1 <= self.num_elites <= self.num_members:
+            raise ValueError(f"need 1 <= num_elites <= num_members, got {self.num_elites} elites of "
+                             f"{self.num_members} members")
+        if not self.hidden or min(self.hidden) < 1:
+            raise ValueError(f"hidden must be one or more layer widths >= 1, got {self.hidden}")
         object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
         object.__setattr__(self, "weight_decays", tuple(float(w) for w in self.weight_decays))
 
