@@ -59,8 +59,8 @@ def problems(command: str) -> list[str]:
     except ValueError:
         words = command.split()
     words = words[1:]  # "eor"
-    if not words or words[0].startswith("-"):
-        return []
+    if not words or not re.fullmatch(r"[a-z][a-z-]*", words[0]):
+        return []  # `eor --help`, or a placeholder such as `eor COMMAND: error: ...`
     if words[0] not in COMMANDS:
         return [f"no command {words[0]!r}"]
     parser, path, bad = _subparsers(build_parser(words[:1]))[words[0]], ["eor", words[0]], []
