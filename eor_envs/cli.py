@@ -94,6 +94,12 @@ def main(argv: list[str] | None = None) -> int:
         # the interpreter's own final flush does not print a traceback; 141 = 128 + SIGPIPE, the shell's code.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141
+    except SystemExit as stop:
+        if not isinstance(stop.code, str):  # sys.exit(n), a worker's signal exit: as they are
+            raise
+        # a command's own refusal, `raise SystemExit("...")`: the same form and exit code as argparse's
+        print(f"eor {args.command}: error: {stop.code.removeprefix('error: ')}", file=sys.stderr)
+        return 2
     except USER_ERRORS as err:
         if os.environ.get("EOR_TRACEBACK"):
             raise

@@ -5,6 +5,7 @@ reported by `eor_envs.cli.main`, and paths checked before the work that would wr
 from __future__ import annotations
 
 import argparse
+import re
 
 import pytest
 
@@ -28,10 +29,11 @@ def test_reproduce_refuses_bad_counts_before_any_run_starts(tmp_path, capsys, ar
     assert not (tmp_path / "runs").exists()
 
 
-def test_reading_views_name_a_missing_run_directory(tmp_path):
+def test_reading_views_name_a_missing_run_directory(tmp_path, capsys):
     for view in ("--summarize", "--verdicts"):
-        with pytest.raises(SystemExit, match="no run directory .*nowhere"):
-            main(["reproduce", "gridworld", view, "--out", str(tmp_path / "nowhere")])
+        assert main(["reproduce", "gridworld", view, "--out", str(tmp_path / "nowhere")]) == 2
+        # a command's own refusal reads like argparse's: "eor COMMAND: error: ...", exit 2
+        assert re.match("eor reproduce: error: no run directory .*nowhere", capsys.readouterr().err)
 
 
 def test_a_user_error_deep_in_a_command_is_reported_without_a_traceback(tmp_path, capsys, monkeypatch):

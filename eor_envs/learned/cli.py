@@ -82,7 +82,7 @@ def _train(args: argparse.Namespace) -> int:
             raise ValueError(f"{', '.join(other)}: not a MuJoCo dataset id (the models are of MuJoCo dynamics; "
                              f"ids: {', '.join(MUJOCO_IDS)})")
     if (args.out or args.checkpoint) and len(ids) != 1:
-        raise SystemExit("eor model train: --out and --checkpoint need exactly one --dataset")
+        raise SystemExit("--out and --checkpoint need exactly one --dataset")
     for dataset_id in ids:
         out = args.out or str(shipped_model_path(dataset_id))
         _train_one(args, dataset_id, out, args.checkpoint or _default_checkpoint(dataset_id, args.out))
@@ -146,7 +146,7 @@ def _eval(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(1)
     if args.model is None and args.dataset is None:
-        raise SystemExit("eor model eval: give --dataset (uses its shipped model) or --model")
+        raise SystemExit("give --dataset (uses its shipped model) or --model")
     report = evaluate_model(args.model, dataset_id=args.dataset, num_starts=args.starts,
                             horizons=tuple(args.horizons), actions=args.actions, seed=args.seed,
                             deterministic=args.deterministic, policy_path=args.policy)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -51,11 +52,11 @@ def test_probe_reports_critic_and_true_values_of_a_run(tmp_path, capsys):
     # an archived run's critics.pt (final networks, no buffer) gives the checkpoint's report
     assert probe_report(archived / run.name) == report
     (archived / run.name / "critics.pt").write_bytes(b"not a torch file")
-    with pytest.raises(SystemExit, match="critics.pt"):
-        main(["reproduce", "gridworld", "--probe", str(archived / run.name)])
+    assert main(["reproduce", "gridworld", "--probe", str(archived / run.name)]) == 2
+    assert re.search("critics.pt", capsys.readouterr().err)
     (archived / run.name / "critics.pt").unlink()  # as a run archived before critics.pt: policy only
-    with pytest.raises(SystemExit, match="no checkpoint.pt or critics.pt"):
-        main(["reproduce", "gridworld", "--probe", str(archived / run.name)])
+    assert main(["reproduce", "gridworld", "--probe", str(archived / run.name)]) == 2
+    assert re.search("no checkpoint.pt or critics.pt", capsys.readouterr().err)
 
 
 def test_plot_draws_figures_and_table_for_given_run_directories(tmp_path, capsys):
@@ -69,11 +70,11 @@ def test_plot_draws_figures_and_table_for_given_run_directories(tmp_path, capsys
         assert (figs / name).read_bytes(), name
     assert "| SAC [k=5] | 2 |" in (figs / "results.md").read_text()  # one row, over both seeds
     assert not list(figs.glob(".*"))  # no temp files left
-    with pytest.raises(SystemExit, match="not a grid-world run directory"):
-        main(["reproduce", "gridworld", "--plot", str(tmp_path), "--figures", str(tmp_path / "x")])
+    assert main(["reproduce", "gridworld", "--plot", str(tmp_path), "--figures", str(tmp_path / "x")]) == 2
+    assert re.search("not a grid-world run directory", capsys.readouterr().err)
     (runs[1] / "history.pt").unlink()  # as in a run that has not finished
-    with pytest.raises(SystemExit, match="no history.pt"):
-        main(["reproduce", "gridworld", "--plot", str(runs[1]), "--figures", str(tmp_path / "x")])
+    assert main(["reproduce", "gridworld", "--plot", str(runs[1]), "--figures", str(tmp_path / "x")]) == 2
+    assert re.search("no history.pt", capsys.readouterr().err)
     assert not (tmp_path / "x").exists()
 
 
@@ -178,13 +179,13 @@ def test_verdicts_count_seeds_that_learn_stay_bounded_overestimate_and_do_both(t
     assert [c.strip() for c in plateau.strip("|").split("|")][3:7] == ["0/1", "1/1", "0/1", "0/1"]
 
 
-def test_verdicts_name_a_directory_without_runs(tmp_path):
+def test_verdicts_name_a_directory_without_runs(tmp_path, capsys):
     from agents.study_verdicts import verdict_table
 
     with pytest.raises(FileNotFoundError, match="no runs"):
         verdict_table(tmp_path)
-    with pytest.raises(SystemExit, match="no run directory"):
-        main(["reproduce", "gridworld", "--verdicts", "--out", str(tmp_path / "missing")])
+    assert main(["reproduce", "gridworld", "--verdicts", "--out", str(tmp_path / "missing")]) == 2
+    assert re.search("no run directory", capsys.readouterr().err)
 
 
 def test_fisher_greater_is_the_hypergeometric_tail():
@@ -198,7 +199,7 @@ def test_fisher_greater_is_the_hypergeometric_tail():
         fisher_greater(4, 3, 0, 3)
 
 
-def test_compare_sets_two_settings_side_by_side(tmp_path):
+def test_compare_sets_two_settings_side_by_side(tmp_path, capsys):
     from agents.study_verdicts import compare_table
 
     for seed in range(4):  # eta = 1: every seed learns within the bound; eta = 0: every seed collapses
@@ -210,10 +211,10 @@ def test_compare_sets_two_settings_side_by_side(tmp_path):
     assert "| overestimating | 0/4 | 4/4 | 1.000 | 0.014 |" in table
     with pytest.raises(ValueError, match="must match exactly one setting.*matches 2"):
         compare_table(tmp_path, "ravl_*", "ravl_eta0_*")
-    with pytest.raises(SystemExit, match="--compare, --grid and --findings go with --verdicts"):
-        main(["reproduce", "gridworld", "--compare", "a", "b", "--out", str(tmp_path)])
-    with pytest.raises(SystemExit, match="matches 0: none"):
-        main(["reproduce", "gridworld", "--verdicts", "--compare", "x*", "ravl_eta0_*", "--out", str(tmp_path)])
+    assert main(["reproduce", "gridworld", "--compare", "a", "b", "--out", str(tmp_path)]) == 2
+    assert re.search("--compare, --grid and --findings go with --verdicts", capsys.readouterr().err)
+    assert main(["reproduce", "gridworld", "--verdicts", "--compare", "x*", "ravl_eta0_*", "--out", str(tmp_path)]) == 2
+    assert re.search("matches 0: none", capsys.readouterr().err)
 
 
 def test_grid_sets_the_k10_sweep_out_as_n_by_eta_matrices(tmp_path, capsys):
@@ -241,8 +242,8 @@ def test_grid_sets_the_k10_sweep_out_as_n_by_eta_matrices(tmp_path, capsys):
     assert learned[(3, "0")] == "-" and learned[(10, "10")] == "-"  # width 128 and 2-epoch runs are other settings
     main(["reproduce", "gridworld", "--verdicts", "--grid", "--out", str(tmp_path)])
     assert capsys.readouterr().out.strip() == text.strip()
-    with pytest.raises(SystemExit, match="are views of --verdicts: give one"):
-        main(["reproduce", "gridworld", "--verdicts", "--grid", "--compare", "a", "b", "--out", str(tmp_path)])
+    assert main(["reproduce", "gridworld", "--verdicts", "--grid", "--compare", "a", "b", "--out", str(tmp_path)]) == 2
+    assert re.search("are views of --verdicts: give one", capsys.readouterr().err)
 
 
 def test_archiving_finished_runs_skips_unfinished_and_live_claimed_ones(tmp_path, capsys):
@@ -266,5 +267,5 @@ def test_archiving_finished_runs_skips_unfinished_and_live_claimed_ones(tmp_path
     from agents.reproduce import archive_runs
 
     assert archive_runs(src, tmp_path / "all") == ["done", "short", "stale", "training"]
-    with pytest.raises(SystemExit, match="--finished goes with --archive"):
-        main(["reproduce", "gridworld", "--out", str(src), "--finished"])
+    assert main(["reproduce", "gridworld", "--out", str(src), "--finished"]) == 2
+    assert re.search("--finished goes with --archive", capsys.readouterr().err)

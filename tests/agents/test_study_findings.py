@@ -3,6 +3,7 @@ unbacked claim says so, and the README's table and claims hold over the archive.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -66,8 +67,8 @@ def test_the_cli_prints_the_findings_table(tmp_path, capsys):
     _write_run(tmp_path, "sac", 0, [0, 0], [50, 500], [40, 400], agent="sac", num_critics=2, eta=0.0)
     main(["reproduce", "gridworld", "--verdicts", "--findings", "--out", str(tmp_path)])
     assert capsys.readouterr().out.strip() == findings_table(tmp_path).strip()
-    with pytest.raises(SystemExit, match="--findings go with --verdicts"):
-        main(["reproduce", "gridworld", "--findings", "--out", str(tmp_path)])
+    assert main(["reproduce", "gridworld", "--findings", "--out", str(tmp_path)]) == 2
+    assert re.search("--findings go with --verdicts", capsys.readouterr().err)
 
 
 def test_every_readme_claim_holds_over_the_archive_and_its_table_is_current():
