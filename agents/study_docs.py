@@ -197,5 +197,6 @@ def main(argv: list[str] | None = None) -> int:
                   + (", removed" if done else "; --drop-repeated removes them"))
     return 1 if args.check and stale_any else 0
 
+
 if __name__ == "__main__":
     raise SystemExit(main())

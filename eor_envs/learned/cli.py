@@ -69,14 +69,13 @@ def _reporting_errors(func):
 def _train(args: argparse.Namespace) -> int:
     import torch
 
+    from ..data.ids import MUJOCO_IDS
     from .env import shipped_model_path
 
     torch.set_num_threads(args.threads)
     if args.all:
-        from ..data.ids import MUJOCO_IDS
         ids = [i for i in MUJOCO_IDS if not shipped_model_path(i).exists()]
     else:
-        from ..data.ids import MUJOCO_IDS
         ids = list(args.dataset)
         if other := [i for i in ids if i not in MUJOCO_IDS]:
             raise ValueError(f"{', '.join(other)}: not a MuJoCo dataset id (the models are of MuJoCo dynamics; "
