@@ -110,10 +110,13 @@ def add_parser(subparsers, command: str) -> None:
     elif command == "leaderboard":
         p = subparsers.add_parser("leaderboard", help="build or check leaderboard.md")
         sub = p.add_subparsers(dest="action", metavar="ACTION", required=True)
-        b = sub.add_parser("build", help="regenerate leaderboard.md from the submissions")
-        b.add_argument("--submissions-dir", type=Path, default=SUBMISSIONS_DIR)
-        b.add_argument("--paper-reference", type=Path, default=PAPER_REFERENCE)
-        b.add_argument("--output", type=Path, default=OUTPUT)
+        b = sub.add_parser("build", help="regenerate leaderboard.md from the submissions",
+                           description="Run from the repository's root: the default paths are relative to "
+                                       "the working directory, where the leaderboard's files live.")
+        b.add_argument("--submissions-dir", type=Path, default=SUBMISSIONS_DIR, help="default: %(default)s")
+        b.add_argument("--paper-reference", type=Path, default=PAPER_REFERENCE,
+                       help="the paper's tables shown beside the submissions; default: %(default)s")
+        b.add_argument("--output", type=Path, default=OUTPUT, help="default: %(default)s")
         b.add_argument("--check", action="store_true", help="write nothing; exit 1 if the output is stale")
         b.set_defaults(func=_build)
         v = sub.add_parser("validate", help="validate submission files (reference scores included)")

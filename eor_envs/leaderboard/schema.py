@@ -261,7 +261,8 @@ def load_submissions(directory: str | os.PathLike, strict_reference: bool = Fals
     """Every submission in `directory`, validated, in file-name order (dot files and README.md skipped)."""
     directory = Path(directory)
     if not directory.is_dir():
-        raise ValueError(f"no submissions directory at {directory}")
+        where = "" if directory.is_absolute() else f" (relative to {Path.cwd()}: run from the repository's root)"
+        raise ValueError(f"no submissions directory at {directory}{where}")
     subs = []
     for name in sorted(os.listdir(directory)):
         if name.startswith(".") or name == "README.md":

@@ -79,15 +79,16 @@ class _TorchReturning:
         return torch.as_tensor(optimal_policy(obs))
 
 
-ACTOR = _Actor()  # a module attribute for the "module:attr" form
-
-
 @pytest.mark.parametrize("policy", [optimal_policy, _Actor(), _SB3Like(), _TorchReturning(),
                                     "eor_envs.gridworld.values:optimal_policy",
-                                    "tests.evaluation.test_evaluate:ACTOR"], ids=lambda p: type(p).__name__)
-def test_every_policy_form_scores_like_the_callable(policy):
-    if isinstance(policy, str) and policy.startswith("tests."):
-        pytest.importorskip("tests.evaluation.test_evaluate")
+                                    "my_agent:ACTOR"], ids=lambda p: type(p).__name__)
+def test_every_policy_form_scores_like_the_callable(policy, tmp_path, monkeypatch):
+    # "module:attr" of a user's own module on sys.path (not of this test file: whether `tests` imports as a
+    # package depends on how pytest was started)
+    (tmp_path / "my_agent.py").write_text(
+        "from eor_envs.gridworld import optimal_policy\n\n"
+        "class Actor:\n    def act(self, obs):\n        return optimal_policy(obs)\n\nACTOR = Actor()\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
     expected = evaluate(optimal_policy, GRID, episodes=5, seeds=[0, 1]).returns
     np.testing.assert_allclose(evaluate(policy, GRID, episodes=5, seeds=[0, 1]).returns, expected)
 

@@ -93,6 +93,54 @@ def test_policy_actions_run_the_actor_closed_loop_in_both_envs(dataset, tiny_mod
     assert report.horizon_error[3]["count"] <= 30
 
 
+def test_closed_loop_feeds_each_env_its_own_states_beyond_step_1(dataset, tiny_model, monkeypatch):
+    # Horizon 1 cannot tell closed from open loop (both envs start from the same states). A recording actor
+    # shows what the policy saw at steps 2 and 3: the model env's input is the model's own prediction, the
+    # oracle env's input is the true simulator's state after the oracle's own actions (replayed here in
+    # fresh envs), and the horizon-h error is the distance between the two envs' states after step h (the
+    # inputs of step h + 1) where neither env ended before.
+    import eor_envs.learned.quality as quality
+    from eor_envs.mujoco.oracle import make_oracle_vector_env
+
+    real = quality._load_policy("hopper", None, 11)
+    seen = []  # (observations, actions), alternating model env, oracle env, per step
+
+    class Recording:
+        path = "recording"
+
+        def sample(self, obs, _):
+            act = real.sample(obs, [])
+            seen.append((np.array(obs), np.array(act)))
+            return act
+
+    monkeypatch.setattr(quality, "_load_policy", lambda *a: Recording())
+    report = evaluate_model(tiny_model, num_starts=20, horizons=(1, 2, 3), deterministic=True, seed=3,
+                            actions="policy")
+    assert len(seen) == 6
+    (m1, _), (o1, _) = seen[0], seen[1]
+    np.testing.assert_array_equal(m1, o1)  # step 1: the same start states
+    m2, o2 = seen[2][0], seen[3][0]
+    assert np.abs(m2 - o2).max() > 1e-3  # step 2: the model's states, not the oracle's
+    idx = np.asarray(report.start_indices)
+    tr = load_transitions(dataset)
+    oracle = make_oracle_vector_env(20, task="hopper", rollout_length=3, num_threads=1)
+    oracle.reset(seed=0, options={"qpos": tr["qpos"][idx], "qvel": tr["qvel"][idx]})
+    o_next, _, term, _, _ = oracle.step(seen[1][1])
+    np.testing.assert_allclose(o_next, o2, atol=1e-9)
+    o_next2 = oracle.step(seen[3][1])[0]
+    oracle.close()
+    np.testing.assert_allclose(o_next2, seen[5][0], atol=1e-9)  # step 3 too
+    model = make_model_vector_env(20, model_path=tiny_model, rollout_length=3, deterministic=True)
+    model.reset(seed=0, options={"observations": m1})
+    m_next, _, m_term, _, _ = model.step(seen[0][1])
+    np.testing.assert_allclose(m_next, m2, atol=1e-6)
+    both = ~term & ~m_term  # the rollouts neither env ended at step 1
+    assert report.horizon_error[1]["mean"] == pytest.approx(np.linalg.norm(m2 - o2, axis=1).mean(), rel=1e-6)
+    assert report.horizon_error[2]["count"] == both.sum() >= 15
+    err = np.linalg.norm(seen[4][0] - seen[5][0], axis=1)[both]  # the states after step 2
+    assert report.horizon_error[2]["mean"] == pytest.approx(err.mean(), rel=1e-6)
+
+
 def test_commands_report_bad_input_with_exit_code_2(dataset, tiny_model, tmp_path, capsys):
     assert main(["model", "eval", "--model", str(tmp_path / "missing.pt")]) == 2
     assert "no learned model" in capsys.readouterr().err
