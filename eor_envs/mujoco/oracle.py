@@ -11,7 +11,7 @@ of that MjData. The oracle state is (qpos, qvel) only, so every oracle step star
 start: the state of an MjData right after `mj_resetData`, i.e. of a Gymnasium env just reset. One
 oracle step is then bit-identical to `env.reset(); env.unwrapped.set_state(qpos, qvel); env.step(a)`.
 Against a Gymnasium env that has stepped before (stale warm start), or over k consecutive
-Gymnasium steps, results differ only at the solver's tolerance (measured <= 3e-12; docs/mujoco.md).
+Gymnasium steps, results differ only at the solver's tolerance (measured <= 2e-10 over 5 steps; docs/mujoco.md).
 
 Divergence. On NaN/inf/huge qpos, qvel or qacc MuJoCo prints a warning and silently *resets* the
 simulation to qpos0 (Gymnasium then returns a healthy-looking state). The oracle starts each step at
