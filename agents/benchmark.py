@@ -4,7 +4,7 @@ GFLOP/s against the fp32 matmul peak measured in the same process.
 FLOPs are counted, not estimated: torch's profiler (`with_flops=True`) records the FLOPs of the
 matmul-type ops of one real update (forward, backward and, with eta > 0, the double backward of the
 diversity term; FlopCounterMode cannot follow `autograd.grad(create_graph=True)`, the profiler can;
-both agree, 1.259 GFLOP, on the update without the diversity term).
+both agree on the update without the diversity term: 1.118 GFLOP for N = 2, docs/agents.md).
 `python -m agents.benchmark` prints the table for N = 2, 10, 50 with and without the diversity term
 (3 x 256, batch 256, as CORL's EDAC); tests/benchmarks/test_agent_updates.py times
 the same updates with pytest-benchmark. The target is stated against the burst peak; the sustained

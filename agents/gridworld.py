@@ -11,16 +11,17 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
 import eor_envs  # noqa: F401  (registers the ids)
+from eor_envs.atomic import atomic_write_json
 from eor_envs.gridworld.core import GridWorldParams
 
-from .common.checkpoint import save_checkpoint
+from .common.checkpoint import remove_outputs, save_checkpoint
 from .common.seeding import limit_threads, seed_everything
 from .gridworld_diagnostics import GridWorldDiagnostics
 from .mbpo import MBPO, MBPOConfig
@@ -67,6 +68,9 @@ class GridRunSpec:
             raise ValueError("soft_patch applies to the oracle agent only")
         if self.alpha is not None and not self.alpha > 0:
             raise ValueError(f"alpha must be > 0 (or None for auto-tuning), got {self.alpha}")
+        if self.diag_every < 0 or self.checkpoint_every < 1 or self.patch_every < 0:
+            raise ValueError(f"need diag_every >= 0 (0: off), checkpoint_every >= 1 and patch_every >= 0, got "
+                             f"{self.diag_every}, {self.checkpoint_every}, {self.patch_every}")
 
     @property
     def env_id(self) -> str:
@@ -132,28 +136,36 @@ def make_env(spec: GridRunSpec):
     return gym.make_vec(spec.env_id, num_envs=spec.num_rollouts, vectorization_mode="vector_entry_point", **kwargs)
 
 
-def sac_config_for(spec: GridRunSpec, device: str = "cpu", autocast_bf16: bool = False) -> SACConfig:
+def sac_config_for(spec: GridRunSpec, device: str = "cpu") -> SACConfig:
+    """The learner of `spec`; bf16 comes from the spec alone, so the run's name and spec.json say it."""
     return SACConfig(obs_dim=2, act_dim=2, num_critics=spec.num_critics, eta=spec.eta, hidden=spec.hidden,
                      layers=spec.layers, lr=spec.lr, batch_size=spec.batch_size, target_entropy=spec.target_entropy,
                      init_alpha=1.0 if spec.alpha is None else spec.alpha, auto_alpha=spec.alpha is None,
-                     device=device, autocast_bf16=autocast_bf16, manual_critic_grad=spec.manual_grad)
+                     device=device, autocast_bf16=spec.bf16, manual_critic_grad=spec.manual_grad)
 
 
 def run_gridworld(spec: GridRunSpec, out_dir: str | Path, device: str = "cpu", resume: bool = True,
-                  show_progress: bool = False, threads: int = 1, autocast_bf16: bool = False) -> Path:
+                  show_progress: bool = False, threads: int = 1) -> Path:
     """Train one run into `out_dir/<run_name>/` (metrics.csv, history.pt, spec.json, and policy.pt: the final
     actor alone, for `eor evaluate`, since checkpoint.pt holds the whole buffer). Returns that dir."""
     limit_threads(threads)
     seed_everything(spec.seed)
     run_dir = Path(out_dir) / spec.run_name
     run_dir.mkdir(parents=True, exist_ok=True)
+    if not resume:
+        remove_outputs(run_dir, "history.pt", "policy.pt", "critics.pt")  # a finished run's (MBPO drops the rest)
     # device and threads are how the run was computed, not what it is (a run resumed with other ones continues):
-    # kept beside the spec, since thread counts can change RAVL's last bits.
-    (run_dir / "spec.json").write_text(json.dumps({**asdict(spec), "label": spec.label, "env_id": spec.env_id,
-                                                   "device": device, "threads": threads}, indent=1))
+    # kept beside the spec, since thread counts can change RAVL's last bits. `device`/`threads` are the latest
+    # start's; `computed_with` lists every (device, threads) the run's epochs were computed with.
+    computed_with = _computed_with(run_dir / "spec.json") if resume and (run_dir / "checkpoint.pt").is_file() else []
+    if {"device": device, "threads": threads} not in computed_with:
+        computed_with.append({"device": device, "threads": threads})
+    atomic_write_json(run_dir / "spec.json", {**asdict(spec), "label": spec.label, "env_id": spec.env_id,
+                                              "device": device, "threads": threads, "computed_with": computed_with},
+                      indent=1)
     env = make_env(spec)
     params = GridWorldParams(goal=spec.goal)
-    agent = SAC(sac_config_for(spec, device, autocast_bf16 or spec.bf16), seed=spec.seed)
+    agent = SAC(sac_config_for(spec, device), seed=spec.seed)
     hook = OraclePatch(params, spec.k, soft=spec.soft_patch) if spec.agent == "oracle" else None
     cfg = MBPOConfig(epochs=spec.epochs, num_rollouts=spec.num_rollouts, updates_per_epoch=spec.updates_per_epoch,
                      buffer_retain_epochs=spec.buffer_retain_epochs, patch_every=spec.patch_every,
@@ -187,6 +199,17 @@ def run_gridworld(spec: GridRunSpec, out_dir: str | Path, device: str = "cpu", r
     return run_dir
 
 
+def _computed_with(path: Path) -> list[dict]:
+    """The (device, threads) pairs an earlier start recorded in spec.json (older files: their one pair)."""
+    try:
+        old = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return []
+    if "computed_with" in old:
+        return list(old["computed_with"])
+    return [{"device": old["device"], "threads": old["threads"]}] if "threads" in old and "device" in old else []
+
+
 class _DiagState:
     """Keeps the diagnostics' RNG and history inside MBPO's checkpointed `extra_state` dict."""
 
@@ -217,7 +240,3 @@ def policy_grid(agent, lim: float = 14.0, n: int = 15) -> dict[str, np.ndarray]:
     gx, gy = np.meshgrid(xs, xs)
     pts = np.stack([gx.ravel(), gy.ravel()], axis=1)
     return {"points": pts, "actions": agent.act(pts)}
-
-
-def with_seed(spec: GridRunSpec, seed: int) -> GridRunSpec:
-    return replace(spec, seed=seed)

@@ -27,7 +27,7 @@ import numpy as np
 import torch
 
 from .common.buffer import EpochReplayBuffer, ReplayBuffer
-from .common.checkpoint import load_checkpoint, save_checkpoint
+from .common.checkpoint import load_checkpoint, remove_outputs, save_checkpoint
 from .common.csvlog import CSVLogger, progress
 from .common.seeding import derive_seed
 
@@ -46,6 +46,9 @@ class MBPOConfig:
     def __post_init__(self):
         if self.epochs < 0 or self.num_rollouts < 1 or self.updates_per_epoch < 0 or self.buffer_retain_epochs < 1:
             raise ValueError(f"invalid MBPOConfig: {self}")
+        if self.checkpoint_every < 1 or self.patch_every < 0:
+            raise ValueError(f"need checkpoint_every >= 1 and patch_every >= 0, got {self.checkpoint_every}, "
+                             f"{self.patch_every}")
         if not 0.0 <= self.real_ratio <= 1.0:
             raise ValueError(f"real_ratio must be in [0, 1], got {self.real_ratio}")
 
@@ -72,7 +75,7 @@ class MBPO:
     every batch from `offline`, the same logging, checkpoints and resume."""
 
     def __init__(self, agent: Agent, env, config: MBPOConfig, seed: int = 0, offline: dict | None = None,
-                 patch_hook: ValuePatchHook | None = None, batch_size: int = 256, device: str = "cpu"):
+                 patch_hook: ValuePatchHook | None = None, batch_size: int | None = None, device: str = "cpu"):
         if env is None:
             if offline is None or config.real_ratio != 1.0:
                 raise ValueError("without a rollout env (env=None) training needs offline data and real_ratio=1")
@@ -84,6 +87,11 @@ class MBPO:
             act_dim = int(np.prod(env.single_action_space.shape))
         if config.real_ratio > 0 and offline is None:
             raise ValueError("real_ratio > 0 needs offline data")
+        # The batch size is the agent's (SACConfig/BCConfig.batch_size) unless given; the two may not disagree.
+        own = getattr(getattr(agent, "config", None), "batch_size", None)
+        if batch_size is not None and own is not None and batch_size != own:
+            raise ValueError(f"batch_size={batch_size} but the agent's config has batch_size={own}")
+        batch_size = batch_size if batch_size is not None else own if own is not None else 256
         self.agent, self.env, self.config, self.seed = agent, env, config, seed
         self.patch_hook, self.batch_size, self.device = patch_hook, batch_size, device
         fields = {"edge": ((), bool), **(patch_hook.fields if patch_hook is not None else {})}
@@ -196,7 +204,8 @@ class MBPO:
                     extra_state.clear()
                     extra_state.update(state.get("extra", {}))
                 logger.resume_from(self.epoch)
-            else:
+            else:  # starting over: the old checkpoint goes too, or a later resume would continue the old run
+                remove_outputs(run_dir, ckpt.name)
                 logger.start_fresh()
         rows = []
         while self.epoch < c.epochs:

@@ -191,7 +191,7 @@ def train_offline(spec: OfflineSpec, out_dir: str | Path = "runs/offline", devic
     from eor_envs.data import load_transitions
     from eor_envs.evaluation import eval_env_for_dataset, evaluate
 
-    from .common.checkpoint import save_checkpoint
+    from .common.checkpoint import remove_outputs, save_checkpoint
     from .common.seeding import limit_threads, seed_everything
     from .gridworld_diagnostics import DIAG_COLUMNS
     from .mbpo import MBPO, MBPOConfig
@@ -213,6 +213,8 @@ def train_offline(spec: OfflineSpec, out_dir: str | Path = "runs/offline", devic
                      checkpoint_every=spec.checkpoint_every)
     trainer = MBPO(agent, env, cfg, seed=spec.seed, offline=offline, device=device)
     run_dir.mkdir(parents=True, exist_ok=True)
+    if not resume:
+        remove_outputs(run_dir, "policy.pt")  # a finished run's (MBPO drops the checkpoint and metrics)
     meta = {**asdict(spec), "hyperparameters": hp, "eval_env": eval_env_for_dataset(spec.dataset_id), "device": device}
     (run_dir / "spec.json").write_text(json.dumps(meta, indent=1))
     t0, c0 = time.time(), time.process_time()

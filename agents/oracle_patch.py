@@ -40,8 +40,6 @@ class OraclePatch:
             raise ValueError(f"invalid OraclePatch: k={rollout_length}, tail_tol={tail_tol}, samples={samples}")
         self.params, self.k, self.tail_tol, self.samples = params, int(rollout_length), tail_tol, int(samples)
         self.soft = bool(soft)
-        self.total_patched = 0  # over all refreshes (for the share patched over training)
-        self.total_seen = 0
 
     def edge_mask(self, arrays: dict[str, np.ndarray]) -> np.ndarray:
         """Transitions whose next state is edge-of-reach and not terminal."""
@@ -64,7 +62,5 @@ class OraclePatch:
             values = policy_value(policy, arrays["next_obs"][mask].astype(np.float64), self.params,
                                   tail_tol=self.tail_tol, samples=self.samples)
             arrays["patch_value"][mask] = values.astype(np.float32)
-        self.total_patched += int(mask.sum())
-        self.total_seen += len(mask)
         return {"patched_share": float(mask.mean()), "patched_states": int(mask.sum()),
                 "patched_value_mean": float(arrays["patch_value"][mask].mean()) if mask.any() else float("nan")}

@@ -293,6 +293,3 @@ class SAC:
             digest = hashlib.sha256(gen.cpu().numpy().tobytes()).digest()
             self.generator.manual_seed(int.from_bytes(digest[:8], "little") >> 1)
         self.num_updates = int(state["num_updates"])
-
-    def modules(self) -> dict[str, nn.Module]:
-        return {"actor": self.actor, "critic": self.critic, "target_critic": self.target_critic}

@@ -16,6 +16,13 @@ def save_checkpoint(path: str | os.PathLike, obj) -> Path:
     return atomic_torch_save(obj, path)
 
 
+def remove_outputs(run_dir: str | os.PathLike, *names: str) -> None:
+    """Delete a run directory's earlier outputs before it starts over (`--no-resume`): a checkpoint left
+    behind would be resumed by the next plain run, and a finished run's files would pass for this one's."""
+    for name in names:
+        (Path(run_dir) / name).unlink(missing_ok=True)
+
+
 def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = "cpu"):
     """Load what `save_checkpoint` wrote. Checkpoints hold numpy RNG states, hence weights_only=False:
     load only checkpoints you wrote yourself."""

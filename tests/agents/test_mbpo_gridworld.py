@@ -56,6 +56,19 @@ def test_mbpo_rejects_mismatched_env():
         MBPOConfig(real_ratio=1.5)
 
 
+def test_batches_have_the_agents_batch_size():
+    env = gym.make_vec("eor/GridWorldRolloutK5-v0", num_envs=8, vectorization_mode="vector_entry_point")
+    agent = SAC(SACConfig(obs_dim=2, act_dim=2, hidden=8, layers=1, batch_size=48), seed=0)
+    trainer = MBPO(agent, env, MBPOConfig(num_rollouts=8, updates_per_epoch=1))
+    trainer.collect()
+    assert trainer.batch_size == 48 and len(trainer.sample_batch()["obs"]) == 48
+    with pytest.raises(ValueError, match="batch_size=32 but the agent's config has batch_size=48"):
+        MBPO(agent, env, MBPOConfig(num_rollouts=8), batch_size=32)
+    for bad in (0, -1):
+        with pytest.raises(ValueError, match="checkpoint_every"):
+            MBPOConfig(checkpoint_every=bad)
+
+
 class _ZeroPolicyAgent:
     """Stands still: V^pi(s) = sum_t gamma^t R(s), known without any learning."""
 
@@ -161,6 +174,36 @@ def test_save_stop_resume_equals_uninterrupted(tmp_path, monkeypatch):
     assert _rows(resumed / "metrics.csv") == _rows(full / "metrics.csv")
 
 
+def test_no_resume_starts_over_even_if_killed_before_its_first_checkpoint(tmp_path, monkeypatch):
+    """`--no-resume` over a finished run, killed in its first epoch: nothing of the old run may survive, or the
+    next plain start would resume the old checkpoint under the new run's first rows (and its policy.pt
+    would pass for the unfinished run's)."""
+    spec = GridRunSpec(agent="sac", epochs=2, **TINY)
+    fresh = run_gridworld(spec, tmp_path / "fresh", resume=False)
+    run_gridworld(spec, tmp_path, resume=False)
+    trained, real_epoch = [], MBPO.train_epoch
+
+    def killed_in_first_epoch(self, *args, **kwargs):
+        if self.epoch == 0:
+            raise KeyboardInterrupt
+        return real_epoch(self, *args, **kwargs)
+
+    monkeypatch.setattr(MBPO, "train_epoch", killed_in_first_epoch)
+    with pytest.raises(KeyboardInterrupt):
+        run_gridworld(spec, tmp_path, resume=False)
+    run = tmp_path / spec.run_name
+    assert sorted(p.name for p in run.iterdir()) == ["spec.json"]
+
+    def counted(self, *args, **kwargs):
+        trained.append(self.epoch + 1)
+        return real_epoch(self, *args, **kwargs)
+
+    monkeypatch.setattr(MBPO, "train_epoch", counted)
+    run_gridworld(spec, tmp_path, resume=True)
+    assert trained == [1, 2]  # started over, not continued from the old run's checkpoint
+    assert _rows(run / "metrics.csv") == _rows(fresh / "metrics.csv")
+
+
 def test_a_run_ships_its_final_policy_apart_from_the_checkpoint(tmp_path):
     from eor_envs.evaluation import as_policy
 
@@ -186,7 +229,26 @@ def test_a_run_records_its_thread_count_and_repeats_at_it(tmp_path):
     assert _rows(a / "metrics.csv") == _rows(b / "metrics.csv")
     stored = json.loads((a / "spec.json").read_text())
     assert (stored["threads"], stored["device"]) == (2, "cpu")
+    assert stored["computed_with"] == [{"device": "cpu", "threads": 2}]
     assert GridRunSpec.from_json(stored) == spec
+
+
+def test_spec_json_lists_every_thread_count_a_resumed_run_was_computed_with(tmp_path):
+    import torch
+
+    spec, before = GridRunSpec(agent="sac", epochs=1, **TINY), torch.get_num_threads()
+    try:
+        run_gridworld(spec, tmp_path, resume=False, threads=2)
+        longer = GridRunSpec(agent="sac", epochs=2, **TINY)
+        assert longer.run_name == spec.run_name  # epochs are not in the name: the run continues
+        run = run_gridworld(longer, tmp_path, resume=True, threads=1)
+        stored = json.loads((run / "spec.json").read_text())
+        assert stored["threads"] == 1
+        assert stored["computed_with"] == [{"device": "cpu", "threads": 2}, {"device": "cpu", "threads": 1}]
+        run_gridworld(longer, tmp_path, resume=False, threads=1)  # started over: only this count
+        assert json.loads((run / "spec.json").read_text())["computed_with"] == [{"device": "cpu", "threads": 1}]
+    finally:
+        torch.set_num_threads(before)
 
 
 @pytest.mark.slow  # ~15 s on a free core
