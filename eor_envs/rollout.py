@@ -71,8 +71,9 @@ class BoxStarts:
     def __init__(self, low, high):
         self.low = np.asarray(low, dtype=np.float64)
         self.high = np.asarray(high, dtype=np.float64)
-        if self.low.shape != self.high.shape or np.any(self.low > self.high):
-            raise ValueError(f"invalid start box: low={self.low}, high={self.high}")
+        if (self.low.ndim != 1 or self.low.shape != self.high.shape or np.any(self.low > self.high)
+                or not np.isfinite(self.low).all() or not np.isfinite(self.high).all()):
+            raise ValueError(f"invalid start box: low={self.low}, high={self.high} (finite 1-D corners, low <= high)")
 
     def sample(self, rng: np.random.Generator, num: int) -> np.ndarray:
         return rng.uniform(self.low, self.high, size=(num, *self.low.shape))
@@ -85,9 +86,25 @@ class ArrayStarts:
         self.states = np.asarray(states)
         if self.states.ndim != 2 or len(self.states) == 0:
             raise ValueError(f"start states must be a non-empty [n, state_dim] array, got {self.states.shape}")
+        if not np.issubdtype(self.states.dtype, np.number) or not np.isfinite(self.states).all():
+            raise ValueError("start states must be finite numbers")
 
     def sample(self, rng: np.random.Generator, num: int) -> np.ndarray:
         return self.states[rng.integers(0, len(self.states), size=num)]
+
+
+def _check_starts(dynamics: BatchedDynamics, starts: StartStates) -> None:
+    """Refuse a sampler whose states the dynamics cannot take (checked on one draw of a private RNG: the
+    env's own stream is untouched), instead of failing obscurely at the first step."""
+    probe = np.asarray(starts.sample(np.random.default_rng(0), 1))
+    what = f"the start sampler's states (shape {probe.shape[1:]})"
+    try:
+        obs = np.asarray(dynamics.observe(probe))
+    except (ValueError, IndexError, TypeError) as err:
+        raise ValueError(f"{what} do not fit the dynamics: {err}") from None
+    want = dynamics.single_observation_space.shape
+    if obs.shape[1:] != want:
+        raise ValueError(f"{what} give observations of shape {obs.shape[1:]}; the observation space has {want}")
 
 
 class TruncatedRolloutVectorEnv(VectorEnv):
@@ -100,6 +117,7 @@ class TruncatedRolloutVectorEnv(VectorEnv):
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         if int(rollout_length) != rollout_length or rollout_length < 1:
             raise ValueError(f"rollout_length must be an integer >= 1, got {rollout_length}")
+        _check_starts(dynamics, starts)
         self.dynamics = dynamics
         self.starts = starts
         self.num_envs = int(num_envs)
@@ -148,8 +166,14 @@ class TruncatedRolloutVectorEnv(VectorEnv):
             self._t[mask] = 0
             self._terminated[mask] = False
             self._truncated[mask] = False
-        self._obs = self.dynamics.observe(self._states)
+        self._obs = self._observe(self._states)
         return self._obs, {"rollout_step": self._t.copy()}
+
+    def _observe(self, states: np.ndarray) -> np.ndarray:
+        """Observations that share no memory with the states (grid world: obs = state), so a caller that
+        edits its observations in place cannot move the envs."""
+        obs = self.dynamics.observe(states)
+        return obs.copy() if np.may_share_memory(obs, states) else obs
 
     def step(self, actions):
         if self._states is None:
@@ -181,8 +205,8 @@ class TruncatedRolloutVectorEnv(VectorEnv):
         info["rollout_step"] = self._t.copy()
         edge = self.dynamics.edge_of_reach(nxt, self.rollout_length, self.starts)
         if edge is not None:
-            info["edge_of_reach"] = edge
-        self._obs = self.dynamics.observe(nxt)
+            info["edge_of_reach"] = edge & ~done  # an env done before this step made no transition
+        self._obs = self._observe(nxt)
         return self._obs, rew, self._terminated.copy(), self._truncated.copy(), info
 
 
@@ -209,6 +233,10 @@ class SingleRolloutEnv(gym.Env):
     def step(self, action):
         obs, rew, term, trunc, info = self.vector_env.step(np.asarray(action)[None])
         return obs[0], float(rew[0]), bool(term[0]), bool(trunc[0]), _unbatch(info)
+
+    def close(self):
+        self.vector_env.close()  # e.g. the MuJoCo oracle's thread pool
+        super().close()
 
 
 def _fields(info: dict) -> dict:

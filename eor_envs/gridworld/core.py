@@ -35,6 +35,13 @@ class GridWorldParams:
     goal_array: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
+        numbers = (*self.goal, *self.start_low, *self.start_high, self.max_step, self.gamma)
+        if len(self.goal) != 2 or len(self.start_low) != 2 or len(self.start_high) != 2:
+            raise ValueError(f"goal, start_low and start_high must be 2-D points: {self}")
+        if not np.isfinite(np.asarray(numbers, dtype=np.float64)).all():
+            raise ValueError(f"GridWorldParams must be finite: {self}")
+        if int(self.horizon) != self.horizon:
+            raise ValueError(f"horizon must be an integer, got {self.horizon}")
         if self.max_step <= 0 or self.horizon < 1 or not 0.0 <= self.gamma < 1.0:
             raise ValueError(f"invalid GridWorldParams: {self}")
         if np.any(np.asarray(self.start_low) > np.asarray(self.start_high)):
@@ -117,9 +124,23 @@ def reach_box(t: int, params: GridWorldParams = DEFAULT_PARAMS) -> tuple[np.ndar
 
 
 def reachable_at(states: np.ndarray, t: int, params: GridWorldParams = DEFAULT_PARAMS) -> np.ndarray:
-    """True where a state is reachable at step t by some policy. states: [..., 2] -> [...] bool."""
-    low, high = reach_box(t, params)
-    return np.all((states >= low) & (states <= high), axis=-1)
+    """True where a state is reachable at step t by some policy (inside `reach_box(t)`; decided by the
+    same arithmetic as `edge_of_reach`, so the two agree on box boundaries). states: [..., 2] -> [...] bool."""
+    if t < 0:
+        raise ValueError(f"step t must be >= 0, got {t}")
+    return _outside_start_box(states, params) <= t * params.max_step
+
+
+def _outside_start_box(states: np.ndarray, params: GridWorldParams) -> np.ndarray:
+    """max_i(|s_i - c_i| - h_i) for the start box's centre c and half-widths h: negative inside it, and a
+    state is reachable at step t iff this is <= t * max_step. Per coordinate (see `reward`)."""
+    low, high = np.asarray(params.start_low), np.asarray(params.start_high)
+    c, h = (low + high) / 2, (high - low) / 2
+    ex = np.abs(states[..., 0] - c[0])
+    ex -= h[0]
+    ey = np.abs(states[..., 1] - c[1])
+    ey -= h[1]
+    return np.maximum(ex, ey, out=ex)
 
 
 def edge_of_reach(states: np.ndarray, k: int, params: GridWorldParams = DEFAULT_PARAMS) -> np.ndarray:
@@ -133,16 +154,7 @@ def edge_of_reach(states: np.ndarray, k: int, params: GridWorldParams = DEFAULT_
     """
     if k < 1:
         raise ValueError(f"rollout length k must be >= 1, got {k}")
-    # Distance outside the start box along the worse axis, computed per coordinate (see `reward`):
-    # max_i(|s_i - c_i| - h_i) for centre c and half-widths h; a state is reachable at step t iff it
-    # is <= t * max_step (negative inside the box).
-    low, high = np.asarray(params.start_low), np.asarray(params.start_high)
-    c, h = (low + high) / 2, (high - low) / 2
-    ex = np.abs(states[..., 0] - c[0])
-    ex -= h[0]
-    ey = np.abs(states[..., 1] - c[1])
-    ey -= h[1]
-    np.maximum(ex, ey, out=ex)
+    ex = _outside_start_box(states, params)  # reachable at step t iff ex <= t * max_step
     edge = ex > (k - 1) * params.max_step
     edge &= ex <= k * params.max_step
     return edge

@@ -26,6 +26,12 @@ def _params(goal=None, horizon=None, gamma=None) -> GridWorldParams:
     return GridWorldParams(**kw) if kw else DEFAULT_PARAMS
 
 
+def _render_mode(mode, metadata) -> str | None:
+    if mode is not None and mode not in metadata["render_modes"]:
+        raise ValueError(f"render_mode must be None or one of {metadata['render_modes']}, got {mode!r}")
+    return mode
+
+
 class GridWorldDynamics:
     """The true grid-world dynamics as a :class:`~eor_envs.rollout.BatchedDynamics` (state = obs)."""
 
@@ -39,6 +45,8 @@ class GridWorldDynamics:
     def states_from_options(self, options, num):
         if "states" not in options:
             return None
+        if extra := sorted(set(options) - {"states"}):  # a typo beside the states is not ignored
+            raise ValueError(f"unknown reset options {extra}")
         return core.validate_states(options["states"], num)
 
     def observe(self, states):
@@ -72,7 +80,8 @@ class GridWorldVectorEnv(VectorEnv):
     R(s, a) = exp(-0.5 ||s - g||^2), g = (4, 8), at the state s in which the action is taken; in (0, 1].
 
     ## Starting State
-    Uniform on [-2, 2]^2 (mu0), seeded by `reset(seed=...)`.
+    Uniform on [-2, 2]^2 (mu0), seeded by `reset(seed=...)`; one generator for all envs (a `sync`
+    vector env of single envs seeds env i with seed + i: the two modes draw different starts).
 
     ## Episode End
     Never terminates; truncated after H = 30 steps. Vector autoreset: Gymnasium's NEXT_STEP mode.
@@ -91,7 +100,7 @@ class GridWorldVectorEnv(VectorEnv):
         self.single_observation_space, self.single_action_space = _spaces(self.params)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self.render_mode = render_mode
+        self.render_mode = _render_mode(render_mode, self.metadata)
         self._states = None
         self._t = np.zeros(self.num_envs, dtype=np.int64)
         self._needs_reset = np.zeros(self.num_envs, dtype=bool)
@@ -107,7 +116,7 @@ class GridWorldVectorEnv(VectorEnv):
             raise ValueError(f"unknown reset options {sorted(options)}")
         self._t[:] = 0
         self._needs_reset[:] = False
-        return self._states, {}
+        return self._states.copy(), {}  # a copy: a caller editing its observations must not move the envs
 
     def step(self, actions):
         if self._states is None:
@@ -124,7 +133,7 @@ class GridWorldVectorEnv(VectorEnv):
         self._states = nxt
         truncated = self._t >= self.params.horizon
         self._needs_reset = truncated.copy()
-        return nxt, rew, np.zeros(self.num_envs, dtype=bool), truncated, {}
+        return nxt.copy(), rew, np.zeros(self.num_envs, dtype=bool), truncated, {}
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -136,7 +145,10 @@ class GridWorldVectorEnv(VectorEnv):
 class GridWorldEnv(gym.Env):
     __doc__ = GridWorldVectorEnv.__doc__.replace("`num_envs` copies of the", "The").replace(
         ", stepped as one\n    batched NumPy call", "").replace(" in native vector form", "").replace(
-        " Vector autoreset: Gymnasium's NEXT_STEP mode.", "").replace("`num_envs`, ", "").replace(": env 0", "")
+        " Vector autoreset: Gymnasium's NEXT_STEP mode.",
+        " A step after the end raises `ResetNeeded`: call `reset()`.").replace(
+        "; one generator for all envs (a `sync`\n    vector env of single envs seeds env i with seed + i: the "
+        "two modes draw different starts)", "").replace("`num_envs`, ", "").replace(": env 0", "")
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
@@ -146,17 +158,32 @@ class GridWorldEnv(gym.Env):
         self.observation_space = self._vec.single_observation_space
         self.action_space = self._vec.single_action_space
         self.render_mode = render_mode
+        self._ended = False
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         if options and "states" in options:
             options = {**options, "states": np.asarray(options["states"])[None]}
         obs, info = self._vec.reset(seed=seed, options=options)
+        self._ended = False
         return obs[0], info
 
     def step(self, action):
+        # A single env does not autoreset (the vector core's NEXT_STEP mode would start a new episode here).
+        if self._ended:
+            raise gym.error.ResetNeeded(f"the episode was truncated at step {self.params.horizon}: call reset()")
         obs, rew, term, trunc, info = self._vec.step(np.asarray(action)[None])
+        self._ended = bool(term[0] or trunc[0])
         return obs[0], float(rew[0]), bool(term[0]), bool(trunc[0]), info
+
+    @property
+    def np_random(self) -> np.random.Generator:
+        """The generator the episodes draw from: the core's (this shell draws nothing itself)."""
+        return self._vec.np_random
+
+    @np_random.setter
+    def np_random(self, value: np.random.Generator) -> None:
+        self._vec.np_random = value
 
     def render(self):
         return self._vec.render()

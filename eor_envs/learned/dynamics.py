@@ -10,8 +10,9 @@ One step, for observations s [n, obs_dim] and actions a [n, act_dim] (MOPO / Off
   4. reward = r - penalty_coef * penalty(means, stds) when a penalty is named (see :mod:`.penalties`).
 
 `info` carries `unpenalized_reward` [n], `penalty` [n] (zeros when no penalty is named),
-`member_means` [n, E, obs_dim + 1] float32 (each member's predicted mean of (s', r)) and `elite` [n]
-(the member sampled). Rows are evaluated in chunks to bound memory.
+`member_means` [n, E, obs_dim + 1] float32 (each member's predicted mean of (s', r)), `elite` [n]
+(the member sampled) and `diverged` [n] (a non-finite prediction: that row terminates with its state
+kept and reward 0, as the oracle does). Rows are evaluated in chunks to bound memory.
 
 `deterministic=True` replaces step 2 by the average of the elites' means (no randomness drawn):
 a diagnostic mode, not the MOPO model.
@@ -79,6 +80,8 @@ class LearnedModelDynamics:
             obs = np.asarray(options.pop(key), dtype=np.float64)
         elif "qpos" in options and "qvel" in options and self.observe_fn is not None:
             obs = self.observe_fn(options.pop("qpos"), options.pop("qvel"))
+        elif ("qpos" in options) != ("qvel" in options):
+            raise ValueError("reset options must give both qpos and qvel, or neither")
         else:
             return None
         if options:
@@ -134,7 +137,14 @@ class LearnedModelDynamics:
             penalty = self.penalty_fn(means, stds).double().numpy()
             penalized = reward - self.penalty_coef * penalty
         terminated = np.asarray(self.termination_fn(next_obs), dtype=bool)
-        info = {"unpenalized_reward": reward, "penalty": penalty,
+        # As the oracle does with a diverged simulation: a non-finite prediction ends the rollout, keeps the
+        # state and gives reward 0, so no NaN reaches a replay buffer.
+        diverged = ~(np.isfinite(next_obs).all(axis=1) & np.isfinite(reward) & np.isfinite(penalty))
+        if diverged.any():
+            next_obs[diverged] = np.asarray(states, dtype=np.float64)[diverged]
+            reward, penalty, penalized = (np.where(diverged, 0.0, x) for x in (reward, penalty, penalized))
+            terminated = terminated | diverged
+        info = {"unpenalized_reward": reward, "penalty": penalty, "diverged": diverged,
                 "member_means": means.permute(1, 0, 2).numpy(), "elite": elite}
         return next_obs, penalized, terminated, info
 

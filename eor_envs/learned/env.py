@@ -42,7 +42,8 @@ def make_model_vector_env(num_envs: int = 1, task: str | TaskSpec | None = None,
     The sampled model reward minus `penalty_coef * penalty(means, stds)` when `penalty` is named
     ("mopo": max over members of ||std||; "disagreement": ||std over members of the means||; see
     :mod:`eor_envs.learned.penalties`). `info["unpenalized_reward"]`, `info["penalty"]`,
-    `info["member_means"]` [n, E, obs_dim + 1] and `info["elite"]` carry the parts.
+    `info["member_means"]` [n, E, obs_dim + 1] and `info["elite"]` carry the parts; `info["diverged"]`
+    flags non-finite predictions (those rows terminate, state kept, reward 0).
 
     ## Starting State
     Observations drawn uniformly (with replacement) from the dataset's observations, seeded by

@@ -119,3 +119,78 @@ def test_single_rollout_env_is_a_vector_env_of_one():
     assert info["rollout_step"] == 1 and not trunc and not info["edge_of_reach"]
     obs, r, term, trunc, info = env.step(np.array([0.0, 0.0], dtype=np.float32))
     assert trunc and not term and info["rollout_step"] == 2
+
+
+@pytest.mark.parametrize("make", [lambda: gym.make("eor/GridWorld-v0").unwrapped,
+                                  lambda: gym.make_vec("eor/GridWorld-v0", num_envs=3,
+                                                       vectorization_mode="vector_entry_point"),
+                                  lambda: gym.make_vec("eor/GridWorldRollout-v0", num_envs=3,
+                                                       vectorization_mode="vector_entry_point")],
+                         ids=["single", "vector", "rollout"])
+def test_editing_a_returned_observation_does_not_move_the_env(make):
+    env = make()
+    obs, _ = env.reset(seed=0)
+    start = obs.copy()
+    obs += 100.0  # e.g. a caller normalising in place
+    zero = np.zeros(env.action_space.shape, dtype=np.float32)
+    nxt = env.step(zero)[0]
+    np.testing.assert_array_equal(nxt, start)
+    nxt -= 7.0
+    np.testing.assert_array_equal(env.step(zero)[0], start)
+
+
+def test_single_evaluation_env_does_not_autoreset():
+    env = gym.make("eor/GridWorld-v0", horizon=2).unwrapped
+    env.reset(seed=0)
+    env.step(np.zeros(2))
+    assert env.step(np.zeros(2))[3]  # truncated at H = 2
+    with pytest.raises(gym.error.ResetNeeded, match="call reset"):
+        env.step(np.zeros(2))  # the vector core would start a new episode here; a single env refuses
+    env.reset(seed=1)
+    env.step(np.zeros(2))
+    # the episodes draw from the core's generator, which `np_random` is
+    env.np_random = np.random.default_rng(5)
+    a = env.reset()[0]
+    env.np_random = np.random.default_rng(5)
+    np.testing.assert_array_equal(env.reset()[0], a)
+
+
+def test_bad_reset_options_and_samplers_are_refused():
+    vec = gym.make_vec("eor/GridWorldRollout-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    with pytest.raises(ValueError, match=r"unknown reset options \['state'\]"):
+        vec.reset(options={"states": np.zeros((2, 2)), "state": 1})  # a typo beside the states
+    with pytest.raises(ValueError, match="observations of shape"):
+        gym.make_vec("eor/GridWorldRollout-v0", num_envs=2, starts=ArrayStarts([[1.0], [2.0]]))
+    with pytest.raises(ValueError, match="finite"):
+        ArrayStarts([[np.nan, 0.0]])
+    with pytest.raises(ValueError, match="invalid start box"):
+        BoxStarts(-2, 2)  # a scalar box: corners must be points
+    from eor_envs.gridworld.env import GridWorldEnv
+    with pytest.raises(ValueError, match="render_mode"):
+        GridWorldEnv(render_mode="ansi")  # (gym.make wraps "human" in HumanRendering, Gymnasium's way)
+
+
+def test_done_rollouts_are_not_labelled_edge_of_reach():
+    vec = gym.make_vec("eor/GridWorldRollout-v0", num_envs=2, rollout_length=1, vectorization_mode="vector_entry_point")
+    vec.reset(options={"states": [[2.5, 0.0], [0.0, 0.0]]})
+    info = vec.step(np.zeros((2, 2)))[-1]
+    assert info["edge_of_reach"].tolist() == [True, False]
+    again = vec.step(np.zeros((2, 2)))  # both done: no transition, so no edge-of-reach next state
+    assert again[3].all() and not again[-1]["edge_of_reach"].any()
+
+
+@pytest.mark.parametrize("bad", [{"max_step": np.nan}, {"goal": (np.nan, 0.0)}, {"start_low": (np.nan, 0.0)},
+                                 {"horizon": 2.5}, {"goal": (1.0, 2.0, 3.0)}])
+def test_grid_world_params_refuse_non_finite_or_fractional_values(bad):
+    with pytest.raises(ValueError):
+        core.GridWorldParams(**bad)
+
+
+def test_reach_tests_agree_on_box_boundaries_for_inexact_parameters():
+    # a start box and step size that are not binary fractions: reachable_at and edge_of_reach share arithmetic
+    p = core.GridWorldParams(start_low=(-0.3, -0.3), start_high=(0.4, 0.4), max_step=0.1)
+    xs = np.round(np.arange(-1.5, 1.6, 0.1), 10)
+    pts = np.stack([np.repeat(xs, len(xs)), np.tile(xs, len(xs))], axis=1)
+    for k in (1, 2, 3, 5, 10):
+        np.testing.assert_array_equal(core.edge_of_reach(pts, k, p),
+                                      core.reachable_at(pts, k, p) & ~core.reachable_at(pts, k - 1, p))

@@ -250,3 +250,29 @@ def test_shipped_models_find_their_fingerprint_by_checksum(episodes, tiny_model,
     table.write_text(json.dumps({saved.dataset_checksum: {"exact": "x", "floats": {}}}))
     monkeypatch.setattr(model_file, "SHIPPED_CONTENT", table)
     assert load_model(tiny_model).dataset_content == {"exact": "x", "floats": {}}
+
+
+def test_a_non_finite_prediction_ends_the_rollout_like_a_diverged_simulation(dataset, tiny_model, monkeypatch):
+    env = make_model_vector_env(4, dataset_id=dataset, model_path=tiny_model, penalty="mopo")
+    obs0 = load_transitions(dataset)["observations"][:4]
+    env.reset(seed=0, options={"observations": obs0})
+    real = type(env.dynamics).predict_deltas
+
+    def nan_in_row_2(self, obs, act):
+        deltas, stds = real(self, obs, act)
+        deltas = deltas.clone()  # (an inference-mode tensor)
+        deltas[:, 2, 0] = float("nan")
+        return deltas, stds
+
+    monkeypatch.setattr(type(env.dynamics), "predict_deltas", nan_in_row_2)
+    nxt, rew, term, _, info = env.step(np.zeros((4, 3), dtype=np.float32))
+    assert info["diverged"].tolist() == [False, False, True, False]
+    assert np.isfinite(nxt).all() and np.isfinite(rew).all() and np.isfinite(info["penalty"]).all()
+    np.testing.assert_array_equal(nxt[2], obs0[2])  # the state is kept, the reward is 0, the rollout ends
+    assert rew[2] == 0.0 and term[2]
+
+
+def test_half_an_oracle_state_is_named(dataset, tiny_model):
+    env = make_model_vector_env(2, dataset_id=dataset, model_path=tiny_model)
+    with pytest.raises(ValueError, match="both qpos and qvel"):
+        env.reset(options={"qpos": np.zeros((2, 6))})
