@@ -9,8 +9,10 @@ world's closed-form constants or the dataset's Minari `ref_min_score` / `ref_max
 Seeding: episode j of evaluation seed s is reset with seed `s * EPISODE_SEED_STRIDE + j`. Episodes
 run in waves of `num_envs`; a wave is reset with the seed of its first episode, and Gymnasium's vector
 convention gives sub-env i that seed + i (sync MuJoCo envs: exactly the per-episode seed). The grid
-world's native vector env draws a whole wave from one generator, so its result is a deterministic
-function of (seeds, episodes, num_envs); num_envs defaults to `episodes` and is recorded.
+world's native vector env draws a whole wave from one generator. Either way a result is a deterministic
+function of (policy, seeds, episodes, num_envs), and not of less: a torch policy's batched matmuls round
+differently at another batch size, which chaotic MuJoCo episodes amplify (the shipped HalfCheetah actor:
+returns ~100 apart at num_envs 1 and 3). num_envs defaults to `episodes` and is recorded.
 
 This module imports no torch: torch is loaded only to read an eor agent checkpoint.
 """
@@ -32,7 +34,7 @@ from .atomic import atomic_write_json
 GRIDWORLD_ENV_ID = "eor/GridWorld-v0"
 EPISODE_SEED_STRIDE = 1_000_000  # episode j of seed s is reset with s * stride + j
 MAX_EPISODES = 100_000
-MAX_SEED = 2**31 - 1 - EPISODE_SEED_STRIDE  # every episode seed must stay a non-negative int32
+MAX_SEED = 2**31 - 1 - EPISODE_SEED_STRIDE  # evaluation seeds fit an int32 (episode seeds, s * stride + j, need not)
 DATASET_ID = re.compile(r"eor/[a-z0-9]+/[a-z0-9]+(-[a-z0-9]+)*-v[0-9]+")  # Minari: namespace/env/name-vN
 
 Policy = Callable[[np.ndarray], np.ndarray]  # obs [n, obs_dim] -> actions [n, act_dim]

@@ -201,7 +201,12 @@ def _install(built: Path, final: Path, tmp_root: Path, root: Path) -> None:
     if final.exists():
         old = tmp_root / "old"
         os.rename(final, old)
-    os.rename(built, final)
+    try:
+        os.rename(built, final)
+    except OSError:
+        if old is not None:  # put the old build back rather than leave the id with none
+            os.rename(old, final)
+        raise
     # Minari lists a namespace by its namespace_metadata.json; copy any the final root lacks.
     for meta in sorted(tmp_root.rglob("namespace_metadata.json")):
         target = root / meta.relative_to(tmp_root)

@@ -155,8 +155,8 @@ def add_parser(subparsers, command: str) -> None:
                               description="eor's offline datasets (Minari format). Root: $MINARI_DATASETS_PATH, "
                                           "else <project>/datasets.")
     sub = p.add_subparsers(dest="datasets_command", metavar="ACTION")
-    sub.add_parser("list", help="every dataset id, whether it is built, its manifest statistics").set_defaults(
-        func=cmd_list)
+    sub.add_parser("list", help="every dataset id, whether it is built, and its statistics (the local "
+                               "build's, else the manifest's)").set_defaults(func=cmd_list)
     b = sub.add_parser("build", help="build datasets from their shipped recipes (default: all)")
     b.add_argument("ids", nargs="*")
     b.add_argument("--force", action="store_true", help="rebuild datasets that are already built")

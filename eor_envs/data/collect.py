@@ -1,8 +1,9 @@
 """Deterministic episode collection: many single envs stepped in lockstep, one batched policy call per step.
 
-Reproducibility does not depend on how many envs run side by side: episode `i` of a collection with
-seed `s` always resets its env with a seed drawn from `default_rng([s, i])` and draws its action noise
-from that same generator, so episode `i` is the same episode whatever `num_envs` is. The collection is
+Seeding does not depend on how many envs run side by side: episode `i` of a collection with seed `s`
+always resets its env with a seed drawn from `default_rng([s, i])` and draws its action noise from that
+same generator. The policy's batched forward pass does (its matmuls round differently at other batch
+sizes, ~1e-6), so a collection is reproduced bit for bit at the same `num_envs` (the recipes fix it). The collection is
 the shortest prefix of episodes 0, 1, 2, ... whose transitions add up to at least the target (whole
 episodes only, as D4RL's trajectories end in a termination or timeout).
 """

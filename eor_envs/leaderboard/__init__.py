@@ -22,8 +22,10 @@ from .schema import (
     TRACKS,
     SubmissionError,
     file_name,
+    load_submission_file,
     load_submissions,
     parse_submission,
+    submission_paths,
     trusted_reference,
     validate_submission,
 )
@@ -174,17 +176,16 @@ def _validate(args) -> int:
     if not args.files and not Path(args.submissions_dir).is_dir():
         print(f"eor leaderboard validate: error: no submissions directory {args.submissions_dir}", file=sys.stderr)
         return 2
-    files = args.files or sorted(p for p in Path(args.submissions_dir).glob("*.json"))
+    # the same rules as `build` (regular files named after their content), with reference scores checked
+    files = args.files or submission_paths(Path(args.submissions_dir))
     if not files:
-        print(f"no submission files (*.json) in {args.submissions_dir}: nothing to validate")
+        print(f"no submission files in {args.submissions_dir}: nothing to validate")
     bad = 0
     for path in files:
         try:
-            sub = validate_submission(parse_submission(Path(path).read_bytes(), str(path)), strict_reference=True)
-            if file_name(sub) != Path(path).name:
-                raise ValueError(f"its content names the file {file_name(sub)!r}")
+            load_submission_file(Path(path), strict_reference=True)
             print(f"ok   {path}")
         except (OSError, ValueError) as err:
             bad += 1
-            print(f"FAIL {path}: {err}", file=sys.stderr)
+            print(f"FAIL {str(err) if str(err).startswith(str(path)) else f'{path}: {err}'}", file=sys.stderr)
     return 1 if bad else 0

@@ -14,10 +14,12 @@ import json
 import math
 import os
 import re
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
 
+from ..data.ids import DATASET_IDS
 from ..evaluation import (
     DATASET_ID,
     GRIDWORLD_ENV_ID,
@@ -47,6 +49,7 @@ TOP_FIELDS = ("schema_version", "algorithm", "code_version", "track", "dataset_i
               "num_envs", "seeds", "returns", "reference_scores", "normalized_scores", "training_budget",
               "hardware", "date", "eor_version")
 BUDGET_FIELDS = ("gradient_steps", "rollouts_collected", "dynamics")
+DATE = re.compile(r"[0-9]{4}-[0-9]{2}-[0-9]{2}")
 
 
 class SubmissionError(ValueError):
@@ -63,8 +66,7 @@ def _no_constants(name):
 
 
 def _no_duplicates(pairs):
-    keys = [k for k, _ in pairs]
-    dup = sorted({k for k in keys if keys.count(k) > 1})
+    dup = sorted(k for k, n in Counter(k for k, _ in pairs).items() if n > 1)
     if dup:
         raise ValueError(f"duplicate keys {dup}")
     return dict(pairs)
@@ -79,6 +81,8 @@ def parse_submission(data: bytes | str, source: str = "submission") -> dict:
         obj = json.loads(raw.decode("utf-8"), parse_constant=_no_constants, object_pairs_hook=_no_duplicates)
     except (UnicodeDecodeError, ValueError) as err:
         raise SubmissionError("<file>", f"{source} is not valid JSON data: {err}") from err
+    except RecursionError:
+        raise SubmissionError("<file>", f"{source} is nested too deeply to be a submission") from None
     if not isinstance(obj, dict):
         raise SubmissionError("<file>", f"{source} must hold a JSON object, got {type(obj).__name__}")
     return obj
@@ -96,8 +100,12 @@ def _int(obj, field, lo, hi):
 def _num(obj, field, lo=-math.inf, hi=math.inf):
     if isinstance(obj, bool) or not isinstance(obj, (int, float)):
         raise SubmissionError(field, f"must be a number, got {type(obj).__name__} {obj!r}")
-    if not math.isfinite(obj):
-        raise SubmissionError(field, f"must be finite, got {obj}")
+    try:
+        finite = math.isfinite(obj)
+    except OverflowError:  # an integer too large for a float
+        finite = False
+    if not finite:
+        raise SubmissionError(field, f"must be finite, got {str(obj)[:40]}")
     if not lo <= obj <= hi:
         raise SubmissionError(field, f"must be in [{lo}, {hi}], got {obj}")
     return float(obj)
@@ -173,11 +181,13 @@ def validate_submission(obj: dict, strict_reference: bool = True, today: dt.date
     _str(obj["algorithm"], "algorithm", ALGORITHM, "1-64 letters, digits, spaces or ._+=,()[]-")
     if "](" in obj["algorithm"]:  # a markdown link
         raise SubmissionError("algorithm", f"must not contain '](', got {obj['algorithm']!r}")
+    if obj["algorithm"] != " ".join(obj["algorithm"].split()):  # one spelling per name in the table
+        raise SubmissionError("algorithm", f"must not end in or repeat spaces, got {obj['algorithm']!r}")
     _str(obj["code_version"], "code_version", TEXT, "1-200 characters of [A-Za-z0-9 .,:;_+=/()@#~-]")
     _str(obj["hardware"], "hardware", TEXT, "1-200 characters of [A-Za-z0-9 .,:;_+=/()@#~-]")
     _str(obj["eor_version"], "eor_version", VERSION, "a version like 0.1.0")
     track = obj["track"]
-    if track not in TRACKS:
+    if not isinstance(track, str) or track not in TRACKS:
         raise SubmissionError("track", f"must be one of {sorted(TRACKS)}, got {track!r}")
     dataset = obj["dataset_id"]
     if dataset is None:
@@ -185,6 +195,8 @@ def validate_submission(obj: dict, strict_reference: bool = True, today: dt.date
             raise SubmissionError("dataset_id", "may be null (rollouts from mu0) only on the gridworld track")
     else:
         _str(dataset, "dataset_id", DATASET_ID, "an eor dataset id like eor/hopper/medium-v0")
+        if dataset not in DATASET_IDS:
+            raise SubmissionError("dataset_id", f"is not an eor dataset: {dataset!r} (`eor datasets list`)")
     env_id = obj["eval_env_id"]
     try:
         expected_env = GRIDWORLD_ENV_ID if dataset is None else eval_env_for_dataset(dataset)
@@ -236,7 +248,7 @@ def validate_submission(obj: dict, strict_reference: bool = True, today: dt.date
         raise SubmissionError("training_budget.rollouts_collected", f"must be 0 without dynamics, got {rollouts}")
     date = obj["date"]
     try:
-        day = dt.date.fromisoformat(date) if isinstance(date, str) and len(date) == 10 else None
+        day = dt.date.fromisoformat(date) if isinstance(date, str) and DATE.fullmatch(date) else None
     except ValueError:
         day = None
     if day is None:
@@ -263,20 +275,33 @@ def load_submissions(directory: str | os.PathLike, strict_reference: bool = Fals
     if not directory.is_dir():
         where = "" if directory.is_absolute() else f" (relative to {Path.cwd()}: run from the repository's root)"
         raise ValueError(f"no submissions directory at {directory}{where}")
-    subs = []
-    for name in sorted(os.listdir(directory)):
-        if name.startswith(".") or name == "README.md":
-            continue
-        path = directory / name
-        if path.is_symlink() or not path.is_file():
-            raise ValueError(f"{path}: submissions must be regular files (no links or folders)")
-        if not FILE_NAME.fullmatch(name):
-            raise ValueError(f"{path}: file name must match <track>__<dataset>__<algorithm>.json in [a-z0-9-]")
-        try:
-            sub = validate_submission(parse_submission(path.read_bytes(), str(path)), strict_reference)
-        except ValueError as err:
-            raise ValueError(f"{path}: {err}") from err
-        if file_name(sub) != name:
-            raise ValueError(f"{path}: its content names the file {file_name(sub)!r}; rename it")
+    subs, spelled = [], {}
+    for path in submission_paths(directory):
+        sub = load_submission_file(path, strict_reference)
+        other = spelled.setdefault(slug(sub["algorithm"]), sub["algorithm"])
+        if other != sub["algorithm"]:  # one column per algorithm: the same name spelled two ways would split it
+            raise ValueError(f"{path}: algorithm {sub['algorithm']!r} is spelled {other!r} in another submission")
         subs.append(sub)
     return subs
+
+
+def submission_paths(directory: Path) -> list[Path]:
+    """Every entry of a submissions directory that must be a submission (dot files and README.md skipped)."""
+    return [Path(directory) / name for name in sorted(os.listdir(directory))
+            if not name.startswith(".") and name != "README.md"]
+
+
+def load_submission_file(path: Path, strict_reference: bool) -> dict:
+    """One submission file, checked as a leaderboard entry: a regular file named after its content."""
+    path = Path(path)
+    if path.is_symlink() or not path.is_file():
+        raise ValueError(f"{path}: submissions must be regular files (no links or folders)")
+    if not FILE_NAME.fullmatch(path.name):
+        raise ValueError(f"{path}: file name must match <track>__<dataset>__<algorithm>.json in [a-z0-9-]")
+    try:
+        sub = validate_submission(parse_submission(path.read_bytes(), str(path)), strict_reference)
+    except ValueError as err:
+        raise ValueError(f"{path}: {err}") from err
+    if file_name(sub) != path.name:
+        raise ValueError(f"{path}: its content names the file {file_name(sub)!r}; rename it")
+    return sub

@@ -110,3 +110,26 @@ def test_unknown_ids_are_rejected():
         build_dataset("eor/hopper/expert-v0")
     with pytest.raises(ValueError, match="unknown eor dataset id"):
         load_transitions("D4RL/hopper/medium-v0")
+
+
+def test_a_failed_install_puts_the_old_build_back(tmp_path, monkeypatch):
+    import os
+
+    from eor_envs.data import build
+
+    root, tmp_root = tmp_path / "root", tmp_path / "root" / ".tmp-x"
+    final, built = root / "eor" / "grid" / "d-v0", tmp_root / "built"
+    final.mkdir(parents=True)
+    (final / "old.txt").write_text("old")
+    built.mkdir(parents=True)
+    real = os.rename
+
+    def failing(src, dst):
+        if os.fspath(src) == os.fspath(built):
+            raise OSError("disk full")
+        return real(src, dst)
+
+    monkeypatch.setattr(build.os, "rename", failing)
+    with pytest.raises(OSError, match="disk full"):
+        build._install(built, final, tmp_root, root)
+    assert (final / "old.txt").read_text() == "old"

@@ -68,6 +68,13 @@ BAD = [
     ("budget not an object", ("training_budget",), [1, 2], "training_budget", "must be an object"),
     ("too many gradient steps", ("training_budget", "gradient_steps"), 10**13, "training_budget.gradient_steps",
      "must be in"),
+    ("track of the wrong type", ("track",), ["gridworld"], "track", "must be one of"),
+    ("a return too large for a float", ("returns", 0, 0), 10**400, "returns[0][0]", "must be finite"),
+    ("an id of the right form that names no eor dataset", ("dataset_id",), "eor/gridworld/bogus-v9", "dataset_id",
+     "is not an eor dataset"),
+    ("an ISO week date", ("date",), "2024-W01-1", "date", "YYYY-MM-DD"),
+    ("a date padded to 10 characters", ("date",), "20240101  ", "date", "YYYY-MM-DD"),
+    ("a trailing space in the algorithm", ("algorithm",), "RAVL ", "algorithm", "spaces"),
 ]
 
 
@@ -93,6 +100,14 @@ def test_bad_submission_is_rejected_naming_the_field(submission, what, path, val
 def test_parsing_is_data_only(text, words):
     with pytest.raises(SubmissionError, match=words):
         parse_submission(text)
+
+
+def test_deep_nesting_and_many_keys_are_refused_quickly():
+    with pytest.raises(SubmissionError, match="nested too deeply"):
+        parse_submission("[" * 200_000 + "]" * 200_000)
+    many = "{" + ",".join(f'"k{i}": {i}' for i in range(200_000)) + ', "k7": 0}'
+    with pytest.raises(SubmissionError, match=r"duplicate keys \['k7'\]"):
+        parse_submission(many)  # (a per-key count was quadratic: ~hours at the size limit)
 
 
 def test_oversized_file_is_rejected():
@@ -179,6 +194,29 @@ def test_links_and_folders_are_rejected(tmp_path, submission):
     os.symlink(real, d / file_name(submission))
     with pytest.raises(ValueError, match="regular files"):
         load_submissions(d)
+
+
+def test_one_algorithm_is_spelled_one_way_across_the_board(tmp_path, make_submission_dict):
+    a = make_submission_dict(algorithm="RAVL")
+    b = make_submission_dict(algorithm="ravl", dataset_id="eor/gridworld/noisy-optimal-v0")
+    for sub in (a, b):
+        _write(tmp_path, file_name(sub), sub)
+    with pytest.raises(ValueError, match="algorithm 'RAVL' is spelled 'ravl' in another submission"):
+        load_submissions(tmp_path)
+
+
+def test_validate_applies_builds_rules_to_every_file(tmp_path, submission, capsys):
+    from eor_envs.cli import main
+
+    real = tmp_path / "elsewhere.json"
+    real.write_text(json.dumps(submission))
+    d = tmp_path / "subs"
+    d.mkdir()
+    os.symlink(real, d / file_name(submission))
+    (d / "notes.txt").write_text("x")
+    assert main(["leaderboard", "validate", "--submissions-dir", str(d)]) == 1
+    err = capsys.readouterr().err
+    assert "regular files" in err and "notes.txt: file name must match" in err
 
 
 def test_a_bad_file_in_the_folder_is_reported_with_its_path(tmp_path, submission):
