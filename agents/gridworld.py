@@ -152,8 +152,9 @@ def run_gridworld(spec: GridRunSpec, out_dir: str | Path, device: str = "cpu", r
     seed_everything(spec.seed)
     run_dir = Path(out_dir) / spec.run_name
     run_dir.mkdir(parents=True, exist_ok=True)
-    if not resume:
-        remove_outputs(run_dir, "history.pt", "policy.pt", "critics.pt")  # a finished run's (MBPO drops the rest)
+    # A finished run's final files go before training (they are written again at the end, history.pt last, which
+    # marks the run finished): a run continued to more epochs, or started over, is never taken for finished.
+    remove_outputs(run_dir, "history.pt", "policy.pt", "critics.pt")
     # device and threads are how the run was computed, not what it is (a run resumed with other ones continues):
     # kept beside the spec, since thread counts can change RAVL's last bits. `device`/`threads` are the latest
     # start's; `computed_with` lists every (device, threads) the run's epochs were computed with.
@@ -190,12 +191,12 @@ def run_gridworld(spec: GridRunSpec, out_dir: str | Path, device: str = "cpu", r
     state_holder = _DiagState(diag, extra)
     trainer.run(run_dir, on_epoch=state_holder.wrap(on_epoch), resume=resume, extra_state=extra)
     state_holder.sync()
-    save_checkpoint(run_dir / "history.pt", {"history": diag.history, "spec": asdict(spec),
-                                             "final_policy": policy_grid(agent)})
     save_checkpoint(run_dir / "policy.pt", agent.policy_file(gym_id=spec.env_id, epoch=trainer.epoch,
                                                              run=spec.run_name))
     # The final critics without the buffer (checkpoint.pt is ~100 MB): `--probe` on an archived run reads these.
     save_checkpoint(run_dir / "critics.pt", agent.networks_file(epoch=trainer.epoch, run=spec.run_name))
+    save_checkpoint(run_dir / "history.pt", {"history": diag.history, "spec": asdict(spec),
+                                             "final_policy": policy_grid(agent)})
     return run_dir
 
 

@@ -4,9 +4,9 @@ workers that share it live in `agents.study_runner`.
 `eor reproduce gridworld --preset study --jobs 2` runs it into `runs/gridworld/`; the demo's runs
 (`make demo`) are the study's seed-0 main-k5 rows, so they are shared, not rerun, and only the demo
 trains them. `--summarize` prints the grouped table.
-Each worker claims the next unclaimed, unfinished run by creating `<run_dir>/claim` exclusively (the
-file holds the owner's pid and host; a claim whose process is gone is taken over), so two workers
-never train the same run, and a stopped study resumes from the runs' checkpoints.
+Each worker claims the next unclaimed, unfinished run by writing `<run_dir>/claim` under a lock
+(`agents.study_claims`: the file names the owner process; a claim whose process is gone is taken
+over), so two workers never train the same run, and a stopped study resumes from the runs' checkpoints.
 
 The groups (`study_specs` gives the run order; epochs are stated per group; all use 50,000
 rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless the group varies it):
@@ -42,9 +42,10 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               SAC-OraclePatch with the patch refreshed every 250 updates (100 epochs: it first reached the goal at
               epoch 44), RAVL (N = 10, eta = 1) at k = 5.
   paper       runs of `--preset paper` (k = 10, width 256, 150 epochs): SAC, then SAC-OraclePatch; seed 0;
-              at the end SAC seeds 1, 2; then the preset's k = 5 half (SAC seeds 0-2, SAC-OraclePatch and the
-              preset's RAVL, N = 10, eta = 1; then SAC-OraclePatch seeds 1, 2: the first 50 of the preset's 150
-              epochs each), RAVL at k = 5 seeds 1, 2 (50 epochs), RAVL at k = 10.
+              at the end SAC seeds 1, 2 (continued to 300 epochs, see below); then the preset's k = 5 half
+              (SAC seeds 0-2, SAC-OraclePatch and the preset's RAVL, N = 10, eta = 1; then SAC-OraclePatch
+              seeds 1, 2: the first 50 of the preset's 150 epochs each), RAVL at k = 5 seeds 1, 2 (50
+              epochs), RAVL at k = 10.
   k10-sweep   RAVL's N and eta at k = 10 (the k10 group's setting: width 64, auto alpha, 50 epochs): N in
               {3, 4, 5, 7} without the term (eta = 0, 3 seeds), N = 4 with eta = 1 (3 seeds), eta = 0.1 at N = 3-5,
               7 and 10, then eta = 0.01 at N = 3-5 and 0.03 at N = 3 (3 seeds), 0.03 at N = 4, 0.3, 3 and 10

@@ -21,7 +21,10 @@ from __future__ import annotations
 import contextlib
 import json
 import multiprocessing as mp
+import os
+import shutil
 import signal
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -70,8 +73,11 @@ def _cost(spec: GridRunSpec) -> float:
 
 
 def _worker(job):
+    from .study_claims import holding
+
     spec, out, device, resume, threads = job
-    return str(run_gridworld(spec, out, device=device, resume=resume, show_progress=True, threads=threads))
+    with holding(Path(out), spec):  # the study's workers may share these directories (same run names)
+        return str(run_gridworld(spec, out, device=device, resume=resume, show_progress=True, threads=threads))
 
 
 def results_table(runs: list[dict]) -> tuple[list[dict], str]:
@@ -207,15 +213,45 @@ def archive_runs(src: Path, dst: Path, finished_only: bool = False) -> list[str]
 
     copied = []
     for d in sorted(p for p in Path(src).iterdir() if (p / "metrics.csv").is_file() and (p / "spec.json").is_file()):
-        if finished_only:
-            spec = GridRunSpec.from_json(json.loads((d / "spec.json").read_text()))
-            if not is_finished(d, spec) or ((d / "claim").exists() and claim_alive(d / "claim")):
-                continue
-        for name in ARCHIVED:
-            if (d / name).is_file():
-                atomic_write_bytes(Path(dst) / d.name / name, (d / name).read_bytes())
+        spec = GridRunSpec.from_json(json.loads((d / "spec.json").read_text()))
+        finished = is_finished(d, spec) and not ((d / "claim").exists() and claim_alive(d / "claim"))
+        if finished_only and not finished:
+            continue
+        if not finished and is_finished(Path(dst) / d.name, spec):
+            continue  # never replace a finished copy by a run that has started over or is still training
+        _replace_dir(Path(dst) / d.name, {name: (d / name).read_bytes() for name in ARCHIVED if (d / name).is_file()})
         copied.append(d.name)
     return copied
+
+
+def _replace_dir(target: Path, files: dict[str, bytes]) -> None:
+    """Make `target` hold exactly `files`, all at once: written into a temp directory, then renamed into place
+    (the old copy is renamed aside first and removed after), so a crash leaves the old or the new copy, never a
+    mix. The temp directory `.archive-tmp/` holds no metrics.csv of its own, so readers of the archive skip it."""
+    work = target.parent / ".archive-tmp"
+    work.mkdir(parents=True, exist_ok=True)
+    old = work / f"{target.name}.old"
+    if old.is_dir() and not target.exists():  # a crash between the two renames below: put the old copy back
+        os.rename(old, target)
+    tmp = Path(tempfile.mkdtemp(dir=work, prefix=f"{target.name}.new-"))
+    try:
+        os.chmod(tmp, 0o755)  # (mkdtemp makes it 0700)
+        for name, data in files.items():
+            atomic_write_bytes(tmp / name, data)
+        shutil.rmtree(old, ignore_errors=True)
+        if target.exists():
+            os.rename(target, old)
+        try:
+            os.rename(tmp, target)
+        except OSError:
+            if old.is_dir():
+                os.rename(old, target)
+            raise
+        shutil.rmtree(old, ignore_errors=True)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+        with contextlib.suppress(OSError):
+            work.rmdir()  # gone when empty
 
 
 @contextlib.contextmanager
@@ -246,7 +282,19 @@ def _finished_in(args) -> Path | None:
     return None if args.finished_in.lower() == "none" else Path(args.finished_in)
 
 
+_STUDY_FIXES = ("seeds", "epochs", "k", "hidden", "rollouts", "updates", "ravl_critics", "ravl_eta", "manual_grad",
+                "no_resume")
+
+
 def run_study(args) -> int:
+    # The study's settings are its run list (agents/gridworld_study.py): a flag that would change a run is refused
+    # rather than ignored.
+    given = [f"--{f.replace('_', '-')}" for f in _STUDY_FIXES if getattr(args, f) not in (None, False)]
+    if args.agents != "sac,oracle,ravl":
+        given.append("--agents")
+    if given:
+        raise SystemExit(f"--preset study runs its own list of settings; {', '.join(given)} would be ignored "
+                         "(select runs with --only; start a run over by deleting its directory)")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     print(f"eor reproduce gridworld --preset study: {args.jobs} worker(s) of {args.threads} thread(s) into {out}/ "

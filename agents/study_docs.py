@@ -27,11 +27,11 @@ label's trailing "(note)" aside), the earlier row says nothing more: `--drop-rep
 from __future__ import annotations
 
 import argparse
-import os
 import re
 import shlex
-import tempfile
 from pathlib import Path
+
+from eor_envs.atomic import atomic_write_text
 
 ARCHIVE = Path("results/gridworld")
 _OPEN = re.compile(r"^<!-- generated: (?P<source>.*?) -->$")
@@ -161,14 +161,7 @@ def refresh(doc: Path, archive: Path = ARCHIVE, check: bool = False,
     else:
         repeated = len(repeated_rows(new))
     if new != text and not check:
-        fd, tmp = tempfile.mkstemp(dir=doc.parent, prefix=f".{doc.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "w") as f:
-                f.write(new)
-            os.replace(tmp, doc)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        atomic_write_text(doc, new)  # (the umask's mode, as any written file: mkstemp's 0600 is not kept)
     return stale, repeated
 
 

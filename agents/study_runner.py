@@ -70,7 +70,7 @@ def pending_report(out: str | Path, only: Sequence[str] = (), finished_in: str |
         note = f"  (archived: {part} epochs, no checkpoint)" if part > done else ""
         rows.append(f"{len(rows) + 1:>3}  {group:<11} {done:>3}/{spec.epochs:<3} {state:<8} "
                     f"{spec.run_name}{note}")
-        left[spec] = spec.epochs - done
+        left[spec] = max(0, spec.epochs - done)
     total = len(specs)
     where = f"{out}/" + (f" or archived in {finished_in}/" if finished_in is not None else "")
     head = f"{len(rows)} of {total} study runs not finished under {where} (claim order; epochs done/total):"
@@ -105,14 +105,18 @@ def epoch_seconds(archive: Path) -> dict[tuple, float]:
 def estimate_line(left: dict[GridRunSpec, int], archive: str | Path) -> str:
     """How long the pending runs' epochs left (`left`) take on one core, from like archived runs' times."""
     seconds = epoch_seconds(Path(archive))
-    known, unknown = 0.0, 0
+    known, unknown, longest = 0.0, 0, 0.0
     for spec, epochs in left.items():
         close, rough = _cost_keys(spec)
         per_epoch = seconds.get(close, seconds.get(rough))
         known += epochs * per_epoch if per_epoch is not None else 0.0
+        longest = max(longest, epochs * per_epoch if per_epoch is not None else 0.0)
         unknown += per_epoch is None
     if not known:
-        return f"(no time estimate: no archived run in {archive}/ is like these)"
+        return (f"(no time estimate: no archived run in {archive}/ is like these)" if unknown
+                else "(no epochs left to train: the runs only need their final files written)")
     note = f"; {unknown} run(s) with no like archived run not counted" if unknown else ""
-    return (f"(estimated {known / 3600:.1f} h of one-core work, {known / 7200:.1f} h with 2 workers, from the "
-            f"per-epoch times of like runs in {archive}/, which depend on the host and its load{note})")
+    # two workers cannot finish before the longest single run does
+    return (f"(estimated {known / 3600:.1f} h of one-core work, at least {max(known / 2, longest) / 3600:.1f} h "
+            f"with 2 workers, from the per-epoch times of like runs in {archive}/, which depend on the host and "
+            f"its load{note})")

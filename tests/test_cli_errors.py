@@ -105,3 +105,10 @@ def test_model_train_refuses_a_non_mujoco_dataset_and_more_elites_than_members(t
                  "--out", str(tmp_path / "m.pt")]) == 2
     assert "need 1 <= num_elites <= num_members, got 5 elites of 3 members" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("flag", [["--epochs", "3"], ["--no-resume"], ["--agents", "sac"], ["--manual-grad"]])
+def test_the_study_refuses_flags_it_would_ignore(tmp_path, capsys, flag):
+    assert main(["reproduce", "gridworld", "--preset", "study", "--out", str(tmp_path), *flag]) == 2
+    assert f"{flag[0]} would be ignored" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())  # nothing started

@@ -335,8 +335,80 @@ def test_pending_estimates_the_time_left_from_like_archived_runs(tmp_path):
     wall = [36.0 * e for e in range(1, 6)] + [36.0, 72.0, 108.0]  # resumed after epoch 5
     (like / "metrics.csv").write_text("epoch,wall_s\n" + "".join(f"{e},{w}\n" for e, w in enumerate(wall, 1)))
     line = estimate_line({spec: 100}, tmp_path / "archive")
-    assert line.startswith("(estimated 1.0 h of one-core work, 0.5 h with 2 workers") and "not counted" not in line
+    assert line.startswith("(estimated 1.0 h of one-core work, at least 1.0 h with 2 workers")  # one run: one core
+    assert "not counted" not in line
+    halves = estimate_line({spec: 50, replace(spec, seed=8): 50}, tmp_path / "archive")
+    assert halves.startswith("(estimated 1.0 h of one-core work, at least 0.5 h with 2 workers")
+    assert estimate_line({spec: 0}, tmp_path / "archive").startswith("(no epochs left")
     other = GridRunSpec(agent="ravl", k=10, num_critics=7, eta=1.0, hidden=256, epochs=50)
     assert "1 run(s) with no like archived run not counted" in estimate_line({spec: 100, other: 50},
                                                                             tmp_path / "archive")
     assert estimate_line({other: 50}, tmp_path / "archive").startswith("(no time estimate")
+
+
+def _claim_of(spec, out, owner):
+    d = out / spec.run_name
+    d.mkdir(parents=True, exist_ok=True)
+    (d / "claim").write_text(json.dumps(owner))
+
+
+def test_claims_of_reused_pids_earlier_boots_and_malformed_files_are_stale(tmp_path):
+    from agents.study_claims import _me
+
+    specs = [GridRunSpec(seed=s, epochs=2) for s in range(5)]
+    me = _me()
+    _claim_of(specs[0], tmp_path, {**me, "start_ticks": me["start_ticks"] + 1})  # our pid, another process
+    _claim_of(specs[1], tmp_path, {**me, "boot_id": "an-earlier-boot"})
+    _claim_of(specs[2], tmp_path, None)
+    _claim_of(specs[3], tmp_path, {"pid": None, "host": me["host"]})
+    _claim_of(specs[4], tmp_path, {"pid": 0, "host": me["host"]})  # kill(0, 0) would signal our own group
+    assert [claim_next(tmp_path, specs).seed for _ in range(5)] == [0, 1, 2, 3, 4]  # no crash, all taken over
+    assert claim_next(tmp_path, specs) is None  # now ours: alive
+
+
+def test_release_leaves_another_processs_claim(tmp_path):
+    spec = _specs()[0]
+    _claim_of(spec, tmp_path, {"pid": 1, "host": socket.gethostname()})  # init: alive
+    release(tmp_path, spec)
+    assert (tmp_path / spec.run_name / "claim").exists()
+    assert claim_next(tmp_path, [spec]) is None
+
+
+def _claim_all(out, specs, queue, barrier):
+    got = []
+    while (spec := claim_next(out, specs)) is not None:
+        got.append(spec.seed)
+    queue.put(got)
+    barrier.wait()  # stay alive (claims held) until every worker is done claiming
+
+
+def test_racing_workers_never_win_the_same_stale_claim(tmp_path):
+    import multiprocessing as mp
+
+    ctx = mp.get_context("fork")
+    specs = [GridRunSpec(seed=s, epochs=2) for s in range(24)]
+    for spec in specs:  # every run starts with a dead worker's claim: the take-over path
+        _claim_of(spec, tmp_path, {"pid": 2**22 + 12345, "host": socket.gethostname()})
+    queue, barrier = ctx.Queue(), ctx.Barrier(4)
+    procs = [ctx.Process(target=_claim_all, args=(tmp_path, specs, queue, barrier)) for _ in range(4)]
+    for p in procs:
+        p.start()
+    won = [queue.get(timeout=60) for _ in procs]
+    for p in procs:
+        p.join(timeout=60)
+    flat = [s for w in won for s in w]
+    assert sorted(flat) == list(range(24))  # each run claimed by exactly one worker
+
+
+def test_a_preset_run_refuses_a_directory_a_live_worker_trains(tmp_path):
+    from agents.study_claims import holding
+
+    spec = _specs()[0]
+    _claim_of(spec, tmp_path, {"pid": 1, "host": socket.gethostname()})
+    with pytest.raises(RuntimeError, match="being trained by another process"):
+        with holding(tmp_path, spec):
+            pass
+    other = _specs()[1]
+    with holding(tmp_path, other):
+        assert claim_next(tmp_path, [other]) is None  # held for the duration
+    assert not (tmp_path / other.run_name / "claim").exists()

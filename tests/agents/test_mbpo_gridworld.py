@@ -204,6 +204,28 @@ def test_no_resume_starts_over_even_if_killed_before_its_first_checkpoint(tmp_pa
     assert _rows(run / "metrics.csv") == _rows(fresh / "metrics.csv")
 
 
+def test_a_run_continued_to_more_epochs_is_not_finished_while_it_trains(tmp_path, monkeypatch):
+    """Run names leave out the epochs: a finished run continued to more epochs must drop its final files when it
+    starts training, or a crash before the new end would leave it looking finished (and archived as such)."""
+    from agents.study_claims import is_finished
+
+    short, longer = GridRunSpec(agent="sac", epochs=1, **TINY), GridRunSpec(agent="sac", epochs=2, **TINY)
+    run = run_gridworld(short, tmp_path, resume=False)
+    assert is_finished(run, short)
+    real_epoch = MBPO.train_epoch
+
+    def killed_in_epoch_2(self, *args, **kwargs):
+        if self.epoch == 1:
+            raise KeyboardInterrupt
+        return real_epoch(self, *args, **kwargs)
+
+    monkeypatch.setattr(MBPO, "train_epoch", killed_in_epoch_2)
+    with pytest.raises(KeyboardInterrupt):
+        run_gridworld(longer, tmp_path, resume=True)
+    assert not any((run / n).exists() for n in ("history.pt", "policy.pt", "critics.pt"))
+    assert not is_finished(run, longer) and not is_finished(run, short)
+
+
 def test_a_run_ships_its_final_policy_apart_from_the_checkpoint(tmp_path):
     from eor_envs.evaluation import as_policy
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import re
 
 import numpy as np
@@ -269,3 +270,41 @@ def test_archiving_finished_runs_skips_unfinished_and_live_claimed_ones(tmp_path
     assert archive_runs(src, tmp_path / "all") == ["done", "short", "stale", "training"]
     assert main(["reproduce", "gridworld", "--out", str(src), "--finished"]) == 2
     assert re.search("--finished goes with --archive", capsys.readouterr().err)
+
+
+def test_archiving_never_replaces_a_finished_copy_by_a_restarted_run_and_swaps_whole_dirs(tmp_path):
+    from agents.reproduce import _replace_dir, archive_runs
+
+    src, dst = tmp_path / "runs", tmp_path / "archive"
+    d = _write_run(src, "run", 0, [10, 99], [50, 90], [-20, -5])
+    (d / "history.pt").write_bytes(b"h")
+    (d / "policy.pt").write_bytes(b"old policy")
+    assert archive_runs(src, dst) == ["run"]
+    (d / "history.pt").unlink()  # started over (--no-resume): unfinished, one epoch so far
+    (d / "policy.pt").unlink()
+    (d / "metrics.csv").write_text((d / "metrics.csv").read_text().splitlines()[0] + "\n")
+    assert archive_runs(src, dst) == []
+    assert (dst / "run" / "policy.pt").read_bytes() == b"old policy" and (dst / "run" / "history.pt").exists()
+    import agents.reproduce as reproduce
+
+    real = os.rename
+
+    def failing(a, b):  # the new copy cannot be moved into place: the old one must come back
+        if "new-" in str(a):
+            raise OSError("disk full")
+        return real(a, b)
+
+    reproduce.os.rename = failing
+    try:
+        with pytest.raises(OSError, match="disk full"):
+            _replace_dir(dst / "run", {"metrics.csv": b"epoch\n"})
+    finally:
+        reproduce.os.rename = real
+    assert (dst / "run" / "policy.pt").read_bytes() == b"old policy"
+    # a crash between the swap's two renames leaves the old copy aside: the next swap of that run restores it first
+    work = dst / ".archive-tmp"
+    work.mkdir()
+    os.rename(dst / "run", work / "run.old")
+    _replace_dir(dst / "run", {"metrics.csv": b"epoch\n"})
+    assert sorted(p.name for p in (dst / "run").iterdir()) == ["metrics.csv"]  # exactly the new files
+    assert not work.exists()
