@@ -2,11 +2,12 @@
 
 Reference: CORL's `any_percent_bc.py` (Tarasov et al. 2022), which RAVL's code base builds on: a
 deterministic actor regressed onto the dataset's actions with the mean squared error, Adam 3e-4,
-batch 256. Departures: the loss is the squared error summed over the action's dimensions and averaged
-over the batch (CORL's `F.mse_loss` also averages over dimensions: a constant factor act_dim, which Adam's
-scale-free step nearly cancels); the actor is eor's `TanhGaussianActor` (its mean squashed by tanh is the
-policy; the log-std head is unused), so a BC policy file is the same `eor-actor-v1` file as SAC's
-and `eor evaluate` loads either; its default depth is CORL's 2 x 256.
+batch 256. Departures: no state standardization (CORL's `normalize=True` default standardizes
+observations by the dataset's mean and std); the loss is the squared error summed over the action's
+dimensions and averaged over the batch (CORL's `F.mse_loss` also averages over dimensions: a constant
+factor act_dim, which Adam's scale-free step nearly cancels); the actor is eor's `TanhGaussianActor`
+(its mean squashed by tanh is the policy; the log-std head is unused), so a BC policy file is the same
+`eor-actor-v1` file as SAC's and `eor evaluate` loads either; its default depth is CORL's 2 x 256.
 
 BC has the `update` / `act` / `state_dict` interface of `agents.sac.SAC`, so the offline loop of
 `agents.mbpo` (with `env=None`, `real_ratio = 1`) trains it with the same logging and checkpoints.

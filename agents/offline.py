@@ -25,6 +25,7 @@ from its checkpoint; a finished run is extended by asking for more epochs.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import time
@@ -105,26 +106,36 @@ class OfflineSpec:
             v = getattr(self, name)
             if v is not None and not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {v}")
+        if not model_based and self.num_rollouts != OfflineSpec.num_rollouts:
+            raise ValueError(f"{self.algo} is model-free (no rollouts): num_rollouts not applicable")
+        k = self.hyperparameters()["rollout_length"]
+        if self.probe_starts > 0 and k is not None and k >= self.probe_horizon:
+            raise ValueError(f"the probe's horizon ({self.probe_horizon}) must exceed the rollout length ({k})")
+        # A value given equal to the algorithm's default is the default: one run directory per setting.
+        for name, default in self._default_hyperparameters().items():
+            if getattr(self, name) is not None and getattr(self, name) == default:
+                object.__setattr__(self, name, None)
 
     @property
     def task(self) -> str:
         return self.dataset_id.split("/")[1]
 
-    def hyperparameters(self) -> dict:
-        """The effective settings: dynamics, N, eta, k, r and lambda after the algorithm's defaults."""
+    def _default_hyperparameters(self) -> dict:
+        """The algorithm's defaults of the `None`-able settings on this dataset (table 5 for RAVL)."""
         from eor_envs.data.ids import parse_dataset_id
 
         task, kind = parse_dataset_id(self.dataset_id)
         n, eta, k, r = {"ravl": TABLE5.get((task, kind), RAVL_FALLBACK), "edac": (10, 1.0, None, 1.0),
                         "sac-n": (10, 0.0, None, 1.0), "bc": (None, None, None, 1.0)}.get(self.algo, (2, 0.0, 5, 0.05))
+        return {"num_critics": n, "eta": eta, "rollout_length": k, "real_ratio": r,
+                "penalty_coef": 1.0 if self.algo == "mopo" else None}
 
-        def pick(given, default):
-            return default if given is None else given
+    def hyperparameters(self) -> dict:
+        """The effective settings: dynamics, N, eta, k, r and lambda after the algorithm's defaults."""
+        hp = {name: default if getattr(self, name) is None else getattr(self, name)
+              for name, default in self._default_hyperparameters().items()}
         dynamics = {"oracle": "true", "ravl": "model", "mopo": "model", "mbpo": "model"}.get(self.algo, "none")
-        return {"dynamics": dynamics, "num_critics": pick(self.num_critics, n), "eta": pick(self.eta, eta),
-                "rollout_length": pick(self.rollout_length, k), "real_ratio": pick(self.real_ratio, r),
-                "penalty": "mopo" if self.algo == "mopo" else None,
-                "penalty_coef": pick(self.penalty_coef, 1.0) if self.algo == "mopo" else None}
+        return {"dynamics": dynamics, **hp, "penalty": "mopo" if self.algo == "mopo" else None}
 
     @property
     def run_name(self) -> str:
@@ -173,21 +184,37 @@ def _agent(spec: OfflineSpec, hp: dict, obs_dim: int, act_dim: int, device: str)
 def _check_resumable(run_dir: Path, spec: OfflineSpec) -> None:
     """Refuse to continue a run directory made with other settings (only `epochs` may grow)."""
     path = run_dir / "spec.json"
-    if not (run_dir / "checkpoint.pt").is_file() or not path.is_file():
+    if not (run_dir / "checkpoint.pt").is_file():
         return
-    old = json.loads(path.read_text())
+    try:
+        old = json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        raise ValueError(f"{run_dir} has a checkpoint but no readable spec.json ({err}): what it trained is "
+                         "unknown; use another --out or --no-resume") from None
     same = ("epochs", "eval_every", "eval_episodes", "checkpoint_every", "probe_starts", "probe_horizon")
     defaults = {f.name: f.default for f in fields(OfflineSpec)}  # a field added since the run was made
+    try:  # through the spec, so that a value given equal to its default compares as the default
+        old = asdict(OfflineSpec(**{k: old.get(k, v) for k, v in defaults.items() if k not in ("algo", "dataset_id")},
+                                 algo=old["algo"], dataset_id=old["dataset_id"]))
+    except (KeyError, TypeError, ValueError):
+        pass
     diff = [k for k, v in asdict(spec).items() if k not in same and old.get(k, defaults.get(k)) != v]
     if diff:
         raise ValueError(f"{run_dir} holds a run with other settings ({', '.join(diff)}); "
                          "use another --out or --no-resume")
 
 
+def _model_sha256(env) -> str | None:
+    """The learned model file's checksum (None for the oracle and model-free runs)."""
+    path = getattr(getattr(env, "unwrapped", env), "model_path", None) if env is not None else None
+    return None if path is None else hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
 def train_offline(spec: OfflineSpec, out_dir: str | Path = "runs/offline", device: str = "cpu",
                   resume: bool = True, threads: int = 1, show_progress: bool = False) -> Path:
     """Train `spec` into `out_dir/<run_name>/`; returns that directory. The policy (`policy.pt`, an
     'eor-actor-v1' file) is evaluated on the real -v5 env every `eval_every` epochs and at the end."""
+    from eor_envs.atomic import atomic_write_json
     from eor_envs.data import load_transitions
     from eor_envs.evaluation import eval_env_for_dataset, evaluate
 
@@ -215,8 +242,15 @@ def train_offline(spec: OfflineSpec, out_dir: str | Path = "runs/offline", devic
     run_dir.mkdir(parents=True, exist_ok=True)
     if not resume:
         remove_outputs(run_dir, "policy.pt")  # a finished run's (MBPO drops the checkpoint and metrics)
-    meta = {**asdict(spec), "hyperparameters": hp, "eval_env": eval_env_for_dataset(spec.dataset_id), "device": device}
-    (run_dir / "spec.json").write_text(json.dumps(meta, indent=1))
+    model_sha = _model_sha256(env)
+    if resume and (run_dir / "checkpoint.pt").is_file():
+        old_sha = json.loads((run_dir / "spec.json").read_text()).get("model_sha256")
+        if old_sha is not None and old_sha != model_sha:  # e.g. the shipped model retrained in place
+            raise ValueError(f"{run_dir} was trained in another learned model (sha256 {old_sha[:12]}..., now "
+                             f"{(model_sha or 'none')[:12]}...); use another --out or --no-resume")
+    meta = {**asdict(spec), "hyperparameters": hp, "eval_env": eval_env_for_dataset(spec.dataset_id), "device": device,
+            "model_sha256": model_sha}
+    atomic_write_json(run_dir / "spec.json", meta, indent=1)
     t0, c0 = time.time(), time.process_time()
 
     def on_epoch(tr_, row):

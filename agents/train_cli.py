@@ -49,7 +49,7 @@ def add_parser(subparsers, command: str) -> None:
     p.add_argument("--no-resume", action="store_true")
     p.add_argument("--probe", nargs="+", metavar="RUN_DIR",
                    help="only compare each run's critic with the true values of its policy (agents.offline_probe)")
-    p.add_argument("--probe-starts", type=count(), default=None,
+    p.add_argument("--probe-starts", type=count(0), default=None,
                    help="dataset states the probe starts from (default 1000 with --probe; while training, "
                         "200 at every evaluation; 0: no probe)")
     p.add_argument("--json", default=None, metavar="FILE",
@@ -65,10 +65,13 @@ def _probe(args) -> int:
 
     from .offline_probe import format_probe, probe_run
 
+    if args.probe_starts == 0:
+        print("eor train --probe: needs --probe-starts >= 1 (0 turns the probe off while training)", file=sys.stderr)
+        return 2
     probes = []
     for run_dir in args.probe:
         try:
-            probes.append(probe_run(run_dir, starts=args.probe_starts or 1000))
+            probes.append(probe_run(run_dir, starts=1000 if args.probe_starts is None else args.probe_starts))
         except (ValueError, FileNotFoundError) as err:
             print(f"eor train --probe: {err}", file=sys.stderr)
             return 2

@@ -112,7 +112,7 @@ def _train_one(args: argparse.Namespace, dataset_id: str, out: str, ckpt: str) -
     if os.path.exists(ckpt):
         print(f"resuming from {ckpt}")
     result = train_ensemble(transitions, config, checkpoint_path=ckpt, progress=not args.no_progress,
-                            identity={"dataset_id": dataset_id, "dataset_checksum": checksum})
+                            identity={"dataset_id": dataset_id, "dataset_checksum": checksum}, keep_checkpoint=True)
     early = bool(result.history) and result.history[-1]["since_update"] >= config.patience
     info = {"epochs": len(result.history), "stopped_by": "early stopping" if early else "max epochs",
             "holdout_mse": result.holdout_mse.tolist(),
@@ -122,6 +122,8 @@ def _train_one(args: argparse.Namespace, dataset_id: str, out: str, ckpt: str) -
     save_model(out, result.model, dataset_id, checksum, info,
                weight_dtype=torch.float16 if args.half else torch.float32,
                dataset_content=transitions_content(transitions))
+    if os.path.exists(ckpt):
+        os.remove(ckpt)  # only now: a save that failed leaves the finished training resumable
     print(f"{dataset_id}: saved {out} ({os.path.getsize(out) / 1e6:.2f} MB): "
           f"{info['epochs']} epochs ({info['stopped_by']}), "
           f"elites {info['elites']}, held-out MSE {[round(x, 5) for x in info['holdout_mse']]}, "

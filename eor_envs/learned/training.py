@@ -5,7 +5,8 @@
   resample of the rest (the source of the members' disagreement);
 * Gaussian NLL + per-layer weight decay + a 0.01 penalty on the soft log-variance bounds;
 * early stopping: stop when no member improved its held-out MSE by more than 1% (relative) for 5
-  epochs; each member keeps the weights of its best held-out epoch; elites = the best held-out MSE;
+  epochs; each member keeps the weights of its last epoch that improved by more than 1% (MBPO's
+  snapshot rule: a smaller gain is not kept); elites = the best held-out MSE;
 * a resumable checkpoint written (atomically) after every epoch: the RNG state is part of it, so a
   resumed run finishes exactly as the uninterrupted run would have.
 """
@@ -124,13 +125,15 @@ def holdout_scores(model: GaussianEnsemble, x: torch.Tensor, y: torch.Tensor) ->
 
 def train_ensemble(transitions: dict[str, np.ndarray], config: TrainConfig = TrainConfig(), *,
                    checkpoint_path: str | os.PathLike | None = None, identity: dict | None = None,
-                   progress: bool = False, callback: Callable[[dict], None] | None = None) -> TrainResult:
+                   progress: bool = False, callback: Callable[[dict], None] | None = None,
+                   keep_checkpoint: bool = False) -> TrainResult:
     """Train an ensemble on `transitions` (keys observations, actions, rewards, next_observations).
 
     With `checkpoint_path`, the full training state is saved there after every epoch and a run
     finding a checkpoint resumes from it; `identity` (e.g. dataset id and checksum) is stored in the
     checkpoint and a checkpoint with another identity or config is refused. The checkpoint is removed
-    once training finishes. `callback(record)` is called after each epoch (and its checkpoint).
+    once training finishes, unless `keep_checkpoint` (a caller that saves the model removes it after
+    the save, so a failed save loses no training). `callback(record)` is called after each epoch (and its checkpoint).
     """
     inputs, targets = make_training_arrays(transitions)
     n = len(inputs)
@@ -187,6 +190,9 @@ def train_ensemble(transitions: dict[str, np.ndarray], config: TrainConfig = Tra
                 optimizer.step()
             train_time += time.perf_counter() - t0
             mse, nll = holdout_scores(model, hold_x, hold_y)
+            if not np.isfinite(mse).all():  # else nothing "improves" and the initial weights would be returned
+                raise ValueError(f"held-out MSE is not finite at epoch {epoch} (members "
+                                 f"{np.flatnonzero(~np.isfinite(mse)).tolist()}): training diverged; try a lower lr")
             improved = mse < best_mse * (1.0 - config.improvement_threshold)
             mask = torch.from_numpy(improved)
             for p, best in zip(model.member_parameters(), best_params, strict=True):
@@ -210,13 +216,13 @@ def train_ensemble(transitions: dict[str, np.ndarray], config: TrainConfig = Tra
     finally:
         bar.close()
 
-    with torch.no_grad():  # every member keeps its best held-out weights
+    with torch.no_grad():  # every member keeps its snapshot (its last > 1 % improvement)
         for p, best in zip(model.member_parameters(), best_params, strict=True):
             p.copy_(best)
     mse, nll = holdout_scores(model, hold_x, hold_y)
     model.set_elites(np.argsort(mse, kind="stable")[:config.num_elites])
     model.eval()
-    if ckpt is not None and os.path.exists(ckpt):
+    if ckpt is not None and os.path.exists(ckpt) and not keep_checkpoint:
         os.remove(ckpt)
     return TrainResult(model=model, history=history, holdout_mse=mse, holdout_nll=nll,
                        initial_holdout_nll=init_nll,

@@ -93,6 +93,8 @@ def test_defaults_follow_the_papers_tables():
     ({"probe_horizon": 0}, "probe_horizon"),
     ({"real_ratio": 1.5}, r"real_ratio must be in \[0, 1\]"),
     ({"eta": float("nan")}, "eta must be a finite number"),
+    ({"algo": "bc", "num_rollouts": 10}, "model-free.*num_rollouts"),
+    ({"algo": "mbpo", "rollout_length": 500}, r"probe's horizon \(500\) must exceed the rollout length \(500\)"),
 ])
 def test_bad_settings_are_refused_with_the_reason(kw, match):
     with pytest.raises(ValueError, match=match):
@@ -112,6 +114,27 @@ def test_run_names_tag_what_differs_from_the_defaults():
     assert fast.run_name == "edac_hopper-medium-v0_s0_mg"
     from agents.offline import _agent
     assert _agent(fast, fast.hyperparameters(), 11, 3, "cpu").config.manual_critic_grad
+
+
+def test_a_setting_given_at_its_default_is_the_default_run():
+    explicit = OfflineSpec("mopo", "eor/hopper/medium-v0", rollout_length=5, real_ratio=0.05, penalty_coef=1.0)
+    assert explicit == OfflineSpec("mopo", "eor/hopper/medium-v0")
+    assert explicit.run_name == "mopo_hopper-medium-v0_s0"
+    table5 = OfflineSpec("ravl", "eor/hopper/medium-v0", num_critics=50, eta=100.0, rollout_length=1, real_ratio=0.5)
+    assert table5.run_name == "ravl_hopper-medium-v0_s0"
+
+
+def test_a_resumed_run_refuses_a_changed_model_file_and_a_lost_spec(dataset, tiny_model, tmp_path):
+    model = tmp_path / "m.pt"
+    model.write_bytes(tiny_model.read_bytes())
+    run = train_offline(_spec("mbpo", model, epochs=1), tmp_path / "runs")
+    assert json.loads((run / "spec.json").read_text())["model_sha256"] is not None
+    model.write_bytes(tiny_model.read_bytes() + b"\0")  # retrained in place (here: any other bytes)
+    with pytest.raises(ValueError, match="trained in another learned model"):
+        train_offline(_spec("mbpo", model, epochs=2), tmp_path / "runs")
+    (run / "spec.json").unlink()
+    with pytest.raises(ValueError, match="no readable spec.json"):
+        train_offline(_spec("mbpo", model, epochs=2), tmp_path / "runs")
 
 
 def test_a_run_made_before_a_setting_existed_still_resumes(dataset, tiny_model, tmp_path):

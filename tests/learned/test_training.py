@@ -160,3 +160,30 @@ def test_inference_forward_matches_the_training_forward(fused, monkeypatch, expe
     if not cpu_has_native_bf16():  # oneDNN cannot build a fused bf16 linear there: the model's own forward runs
         assert not ensemble._fused_linear_available(torch.bfloat16) and not bf16.fused
     torch.testing.assert_close(m3, mean, rtol=0.1, atol=0.1)
+
+
+def test_a_diverged_training_stops_with_an_error(episodes):
+    tr = _transitions(episodes)
+    tr["rewards"] = tr["rewards"].copy()
+    cfg = dataclasses.replace(TINY_CONFIG, max_epochs=3)
+    tr["rewards"][:] = 1e30  # the targets overflow float32: the held-out MSE is inf
+    with pytest.raises(ValueError, match="held-out MSE is not finite at epoch 1"):
+        train_ensemble(tr, cfg)
+
+
+def test_the_cli_removes_the_checkpoint_only_after_the_model_is_saved(dataset, tmp_path):
+    import eor_envs.learned.model_file as model_file
+    from eor_envs.cli import main
+
+    out = tmp_path / "m.pt"
+    args = ["model", "train", "--dataset", dataset, "--out", str(out), "--max-epochs", "1", "--hidden", "8", "8",
+            "--batch-size", "128", "--no-progress"]
+
+    def failing_save(*a, **k):
+        raise OSError("disk full")
+
+    with pytest.MonkeyPatch.context() as mp:  # (not the `monkeypatch` fixture: undoing it drops the dataset root)
+        mp.setattr(model_file, "save_model", failing_save)
+        assert main(args) == 2
+    assert (tmp_path / "m.pt.ckpt").exists() and not out.exists()  # the finished training is kept
+    assert main(args) == 0 and out.exists() and not (tmp_path / "m.pt.ckpt").exists()
