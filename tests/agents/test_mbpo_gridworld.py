@@ -174,6 +174,18 @@ def test_save_stop_resume_equals_uninterrupted(tmp_path, monkeypatch):
     assert _rows(resumed / "metrics.csv") == _rows(full / "metrics.csv")
 
 
+def _kill_in_epoch(epoch: int, monkeypatch) -> None:
+    """MBPO.train_epoch raises KeyboardInterrupt (a session's hard end) when it starts epoch `epoch`."""
+    real_epoch = MBPO.train_epoch
+
+    def killed(self, *args, **kwargs):
+        if self.epoch == epoch - 1:
+            raise KeyboardInterrupt
+        return real_epoch(self, *args, **kwargs)
+
+    monkeypatch.setattr(MBPO, "train_epoch", killed)
+
+
 def test_no_resume_starts_over_even_if_killed_before_its_first_checkpoint(tmp_path, monkeypatch):
     """`--no-resume` over a finished run, killed in its first epoch: nothing of the old run may survive, or the
     next plain start would resume the old checkpoint under the new run's first rows (and its policy.pt
@@ -182,13 +194,7 @@ def test_no_resume_starts_over_even_if_killed_before_its_first_checkpoint(tmp_pa
     fresh = run_gridworld(spec, tmp_path / "fresh", resume=False)
     run_gridworld(spec, tmp_path, resume=False)
     trained, real_epoch = [], MBPO.train_epoch
-
-    def killed_in_first_epoch(self, *args, **kwargs):
-        if self.epoch == 0:
-            raise KeyboardInterrupt
-        return real_epoch(self, *args, **kwargs)
-
-    monkeypatch.setattr(MBPO, "train_epoch", killed_in_first_epoch)
+    _kill_in_epoch(1, monkeypatch)
     with pytest.raises(KeyboardInterrupt):
         run_gridworld(spec, tmp_path, resume=False)
     run = tmp_path / spec.run_name
@@ -212,14 +218,7 @@ def test_a_run_continued_to_more_epochs_is_not_finished_while_it_trains(tmp_path
     short, longer = GridRunSpec(agent="sac", epochs=1, **TINY), GridRunSpec(agent="sac", epochs=2, **TINY)
     run = run_gridworld(short, tmp_path, resume=False)
     assert is_finished(run, short)
-    real_epoch = MBPO.train_epoch
-
-    def killed_in_epoch_2(self, *args, **kwargs):
-        if self.epoch == 1:
-            raise KeyboardInterrupt
-        return real_epoch(self, *args, **kwargs)
-
-    monkeypatch.setattr(MBPO, "train_epoch", killed_in_epoch_2)
+    _kill_in_epoch(2, monkeypatch)
     with pytest.raises(KeyboardInterrupt):
         run_gridworld(longer, tmp_path, resume=True)
     assert not any((run / n).exists() for n in ("history.pt", "policy.pt", "critics.pt"))
