@@ -60,6 +60,7 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
 
 from __future__ import annotations
 
+import functools
 from dataclasses import replace
 
 from .gridworld import GridRunSpec
@@ -359,6 +360,11 @@ def grid_fill_specs(listed: set[str]) -> list[tuple[str, GridRunSpec]]:
 
 def group_of(run_name: str) -> str:
     """The study group of a run directory's name ('other' for runs outside the study)."""
+    return _groups().get(run_name, "other")
+
+
+@functools.cache
+def _groups() -> dict[str, str]:  # built once: the run list is fixed in code (~8 ms a build)
     groups = {s.run_name: g for g, s in study_specs()}
     groups.update({replace(s, seed=0).run_name: "main-k5" for s in MAIN})  # the demo's runs
-    return groups.get(run_name, "other")
+    return groups
