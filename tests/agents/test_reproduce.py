@@ -308,3 +308,12 @@ def test_archiving_never_replaces_a_finished_copy_by_a_restarted_run_and_swaps_w
     _replace_dir(dst / "run", {"metrics.csv": b"epoch\n"})
     assert sorted(p.name for p in (dst / "run").iterdir()) == ["metrics.csv"]  # exactly the new files
     assert not work.exists()
+
+
+def test_a_negative_entropy_lowers_the_allowance_below_the_rewards_only_value():
+    from agents.reproduce import overestimates
+
+    # alpha 0.25, entropy -2.4: the soft value lies ~59 below the rewards-only one, so a critic 9 above the latter
+    # is ~68 above its own target (ravl_k5_N3_eta10_w64_..._s1 in the archive); with H = +1.36 the same 9 is not
+    assert overestimates(9.3, 0.25, -2.4) and not overestimates(9.3, 0.25, 1.36)
+    assert not overestimates(9.3, 1e-3, -2.0) and overestimates(10.5, 1e-3, -2.0)
