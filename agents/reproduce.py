@@ -211,19 +211,33 @@ def archive_runs(src: Path, dst: Path, finished_only: bool = False) -> list[str]
     git-ignored, so without it a fresh checkout would lose every measured number behind the docs' tables.
     finished_only: skip runs short of their planned epochs and runs a live worker has claimed (a study
     worker's directory while it trains), so archiving beside running workers copies only what is done."""
-    from .study_claims import claim_alive, is_finished
+    from .study_claims import claim_alive, claims_lock, is_finished
 
     copied = []
-    for d in sorted(p for p in Path(src).iterdir() if (p / "metrics.csv").is_file() and (p / "spec.json").is_file()):
-        spec = GridRunSpec.from_json(json.loads((d / "spec.json").read_text()))
-        finished = is_finished(d, spec) and not ((d / "claim").exists() and claim_alive(d / "claim"))
-        if finished_only and not finished:
-            continue
-        if not finished and is_finished(Path(dst) / d.name, spec):
-            continue  # never replace a finished copy by a run that has started over or is still training
-        _replace_dir(Path(dst) / d.name, {name: (d / name).read_bytes() for name in ARCHIVED if (d / name).is_file()})
-        copied.append(d.name)
+    with claims_lock(Path(dst)):  # one archiver at a time per archive (their swaps share .archive-tmp/)
+        for d in sorted(p for p in Path(src).iterdir()
+                        if (p / "metrics.csv").is_file() and (p / "spec.json").is_file()):
+            spec = GridRunSpec.from_json(json.loads((d / "spec.json").read_text()))
+            finished = is_finished(d, spec) and not ((d / "claim").exists() and claim_alive(d / "claim"))
+            if finished_only and not finished:
+                continue
+            if not finished and _finished_copy(Path(dst) / d.name):
+                continue  # never replace a finished copy by a run that has started over or is still training
+            _replace_dir(Path(dst) / d.name,
+                         {name: (d / name).read_bytes() for name in ARCHIVED if (d / name).is_file()})
+            copied.append(d.name)
     return copied
+
+
+def _finished_copy(run_dir: Path) -> bool:
+    """Whether an archived run dir is finished by its own spec.json (a run continued to more epochs shares its
+    name and has rewritten its spec in the source)."""
+    from .study_claims import is_finished
+
+    try:
+        return is_finished(run_dir, GridRunSpec.from_json(json.loads((run_dir / "spec.json").read_text())))
+    except (OSError, ValueError, TypeError):
+        return False
 
 
 def _replace_dir(target: Path, files: dict[str, bytes]) -> None:

@@ -35,7 +35,7 @@ class GridWorldParams:
     goal_array: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
-        numbers = (*self.goal, *self.start_low, *self.start_high, self.max_step, self.gamma)
+        numbers = (*self.goal, *self.start_low, *self.start_high, self.max_step, self.gamma, self.horizon)
         if len(self.goal) != 2 or len(self.start_low) != 2 or len(self.start_high) != 2:
             raise ValueError(f"goal, start_low and start_high must be 2-D points: {self}")
         if not np.isfinite(np.asarray(numbers, dtype=np.float64)).all():

@@ -25,6 +25,7 @@ from .schema import (
     load_submission_file,
     load_submissions,
     parse_submission,
+    spelling_conflicts,
     submission_paths,
     trusted_reference,
     validate_submission,
@@ -180,12 +181,25 @@ def _validate(args) -> int:
     files = args.files or submission_paths(Path(args.submissions_dir))
     if not files:
         print(f"no submission files in {args.submissions_dir}: nothing to validate")
-    bad = 0
+    bad, valid = 0, []
     for path in files:
         try:
-            load_submission_file(Path(path), strict_reference=True)
+            valid.append((Path(path), load_submission_file(Path(path), strict_reference=True)))
             print(f"ok   {path}")
         except (OSError, ValueError) as err:
             bad += 1
             print(f"FAIL {str(err) if str(err).startswith(str(path)) else f'{path}: {err}'}", file=sys.stderr)
+    # across files, as build checks them: given files together with the directory's other submissions
+    others = []
+    if args.files and Path(args.submissions_dir).is_dir():
+        given = {Path(p).resolve() for p in files}
+        for path in submission_paths(Path(args.submissions_dir)):
+            if path.resolve() not in given:
+                try:
+                    others.append((path, load_submission_file(path, strict_reference=False)))
+                except (OSError, ValueError):
+                    pass  # reported when that file is validated itself
+    for problem in spelling_conflicts(others + valid):
+        bad += 1
+        print(f"FAIL {problem}", file=sys.stderr)
     return 1 if bad else 0

@@ -275,14 +275,21 @@ def load_submissions(directory: str | os.PathLike, strict_reference: bool = Fals
     if not directory.is_dir():
         where = "" if directory.is_absolute() else f" (relative to {Path.cwd()}: run from the repository's root)"
         raise ValueError(f"no submissions directory at {directory}{where}")
-    subs, spelled = [], {}
-    for path in submission_paths(directory):
-        sub = load_submission_file(path, strict_reference)
+    pairs = [(path, load_submission_file(path, strict_reference)) for path in submission_paths(directory)]
+    if problems := spelling_conflicts(pairs):
+        raise ValueError(problems[0])
+    return [sub for _, sub in pairs]
+
+
+def spelling_conflicts(pairs: list[tuple[Path, dict]]) -> list[str]:
+    """One column per algorithm: a name spelled two ways (e.g. 'RAVL' and 'ravl') would split it. The message
+    of each (path, submission) whose algorithm an earlier one spells otherwise."""
+    spelled, problems = {}, []
+    for path, sub in pairs:
         other = spelled.setdefault(slug(sub["algorithm"]), sub["algorithm"])
-        if other != sub["algorithm"]:  # one column per algorithm: the same name spelled two ways would split it
-            raise ValueError(f"{path}: algorithm {sub['algorithm']!r} is spelled {other!r} in another submission")
-        subs.append(sub)
-    return subs
+        if other != sub["algorithm"]:
+            problems.append(f"{path}: algorithm {sub['algorithm']!r} is spelled {other!r} in another submission")
+    return problems
 
 
 def submission_paths(directory: Path) -> list[Path]:

@@ -190,9 +190,11 @@ def train_ensemble(transitions: dict[str, np.ndarray], config: TrainConfig = Tra
                 optimizer.step()
             train_time += time.perf_counter() - t0
             mse, nll = holdout_scores(model, hold_x, hold_y)
-            if not np.isfinite(mse).all():  # else nothing "improves" and the initial weights would be returned
+            never = ~np.isfinite(mse) & ~np.isfinite(best_mse)  # diverged before any finite epoch
+            if never.any():  # nothing would "improve" and the member's initial weights would be returned
                 raise ValueError(f"held-out MSE is not finite at epoch {epoch} (members "
-                                 f"{np.flatnonzero(~np.isfinite(mse)).tolist()}): training diverged; try a lower lr")
+                                 f"{np.flatnonzero(never).tolist()} never had a finite one): training diverged; "
+                                 "try a lower lr")
             improved = mse < best_mse * (1.0 - config.improvement_threshold)
             mask = torch.from_numpy(improved)
             for p, best in zip(model.member_parameters(), best_params, strict=True):

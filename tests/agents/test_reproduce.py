@@ -263,7 +263,7 @@ def test_archiving_finished_runs_skips_unfinished_and_live_claimed_ones(tmp_path
             (d / "claim").write_text(json.dumps(owner))
     assert main(["reproduce", "gridworld", "--out", str(src), "--archive", str(dst), "--finished"]) == 0
     assert "archived 2 run(s)" in capsys.readouterr().out
-    assert sorted(p.name for p in dst.iterdir()) == ["done", "stale"]
+    assert sorted(p.name for p in dst.iterdir() if not p.name.startswith(".")) == ["done", "stale"]  # (.claims.lock)
     assert not (dst / "stale" / "claim").exists()  # claims are not archived
     from agents.reproduce import archive_runs
 
@@ -317,3 +317,19 @@ def test_a_negative_entropy_lowers_the_allowance_below_the_rewards_only_value():
     # is ~68 above its own target (ravl_k5_N3_eta10_w64_..._s1 in the archive); with H = +1.36 the same 9 is not
     assert overestimates(9.3, 0.25, -2.4) and not overestimates(9.3, 0.25, 1.36)
     assert not overestimates(9.3, 1e-3, -2.0) and overestimates(10.5, 1e-3, -2.0)
+
+
+def test_a_run_continued_to_more_epochs_does_not_replace_its_finished_archived_copy(tmp_path):
+    from agents.gridworld import GridRunSpec
+    from agents.reproduce import archive_runs
+
+    src, dst = tmp_path / "runs", tmp_path / "archive"
+    d = _write_run(src, "run", 0, [10, 99], [50, 90], [-20, -5])  # finished at its 2 epochs
+    (d / "history.pt").write_bytes(b"h")
+    assert archive_runs(src, dst) == ["run"]
+    spec = json.loads((d / "spec.json").read_text())
+    (d / "spec.json").write_text(json.dumps({**spec, "epochs": 4}))  # continued (run names omit epochs) ...
+    (d / "history.pt").unlink()  # ... and training: its final files are gone until it ends
+    assert archive_runs(src, dst) == []
+    archived = GridRunSpec.from_json(json.loads((dst / "run" / "spec.json").read_text()))
+    assert archived.epochs == 2 and (dst / "run" / "history.pt").exists()

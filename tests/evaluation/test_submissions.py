@@ -237,3 +237,19 @@ def test_mujoco_reference_scores_that_cannot_be_checked_are_refused_by_submit(ho
     with pytest.raises(SubmissionError) as info:
         validate_submission(sub)
     assert info.value.field == "reference_scores"
+
+
+def test_validate_catches_one_algorithm_spelled_two_ways_as_build_does(tmp_path, make_submission_dict, capsys):
+    from eor_envs.cli import main
+
+    a = make_submission_dict(algorithm="RAVL")
+    b = make_submission_dict(algorithm="ravl", dataset_id="eor/gridworld/noisy-optimal-v0")
+    _write(tmp_path, file_name(a), a)
+    assert main(["leaderboard", "validate", "--submissions-dir", str(tmp_path)]) == 0
+    new = tmp_path / "new"
+    new.mkdir()
+    _write(new, file_name(b), b)  # a new submission checked against the board's existing ones
+    assert main(["leaderboard", "validate", "--submissions-dir", str(tmp_path), str(new / file_name(b))]) == 1
+    assert "is spelled 'RAVL' in another submission" in capsys.readouterr().err
+    _write(tmp_path, file_name(b), b)
+    assert main(["leaderboard", "validate", "--submissions-dir", str(tmp_path)]) == 1
