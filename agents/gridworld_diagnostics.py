@@ -18,7 +18,13 @@ from functools import lru_cache
 import numpy as np
 
 from eor_envs.gridworld.core import GridWorldParams, edge_of_reach, sample_starts
-from eor_envs.gridworld.values import estimate_reference_returns, policy_q_value, undiscounted_return
+from eor_envs.gridworld.values import (
+    OPTIMAL_RETURN,
+    RANDOM_RETURN,
+    estimate_reference_returns,
+    policy_q_value,
+    undiscounted_return,
+)
 from eor_envs.gridworld.values import normalized_score as _normalized_score
 
 from .common.seeding import derive_seed
@@ -36,6 +42,12 @@ def normalized_score(returns, params: GridWorldParams) -> np.ndarray:
         return _normalized_score(returns, default)
     opt, rnd = _references(default)
     return 100.0 * (np.asarray(returns, dtype=np.float64) - rnd) / (opt - rnd)
+
+
+def reference_returns(params: GridWorldParams) -> tuple[float, float]:
+    """(optimal, random) returns over H from mu0 for `params`' goal: the constants at the paper's goal."""
+    default = GridWorldParams(goal=params.goal)
+    return (OPTIMAL_RETURN, RANDOM_RETURN) if default == GridWorldParams() else _references(default)
 
 
 @lru_cache(maxsize=8)

@@ -80,9 +80,11 @@ def figure2(groups: dict[str, list[dict]], out: Path, k: int, params: GridWorldP
             m = r["metrics"]
             ax_r.plot(m["epoch"], m["return_mean"], color=c, alpha=0.8, label=label if j == 0 else None)
             ax_q.plot(m["epoch"], m["q_mean"], color=c, alpha=0.8, label=label if j == 0 else None)
-    from eor_envs.gridworld.values import OPTIMAL_RETURN
-    ax_r.axhline(OPTIMAL_RETURN, color="k", ls=":", lw=1, label=f"optimal {OPTIMAL_RETURN:.1f}")
-    ax_r.set_ylim(-0.5, OPTIMAL_RETURN + 1.5)
+    from .gridworld_diagnostics import reference_returns
+
+    optimal = reference_returns(params)[0]  # the goal's own (26.6 at (2, 4); 22.7 at the paper's (4, 8))
+    ax_r.axhline(optimal, color="k", ls=":", lw=1, label=f"optimal {optimal:.1f}")
+    ax_r.set_ylim(-0.5, optimal + 1.5)
     ax_r.set_title("(e) evaluation return (H=30, 100 mu0 starts)")
     ax_r.set_xlabel("epoch")
     ax_q.axhline(1.0 / (1.0 - gamma), color="k", ls="--", lw=1, label="bound 1/(1-gamma) = 100")

@@ -80,12 +80,21 @@ def _worker(job):
         return str(run_gridworld(spec, out, device=device, resume=resume, show_progress=True, threads=threads))
 
 
+def setting_names(runs: list[dict]) -> list[str]:
+    """Each run's name for pooling its seeds: the agent's label ("SAC [k=5]"), or the full setting
+    (`run_label`) where runs of different settings (width, alpha, a variant) share that label."""
+    settings: dict[str, set[str]] = {}
+    for r in runs:
+        settings.setdefault(r["label"], set()).add(run_label(r["spec"]))
+    return [r["label"] if len(settings[r["label"]]) == 1 else run_label(r["spec"]) for r in runs]
+
+
 def results_table(runs: list[dict]) -> tuple[list[dict], str]:
     """Per agent (over seeds): normalized score, final mean Q, max mean Q, Q error at edge-of-reach
     and other states (last diagnostic), edge share of the buffer, share patched over training."""
     by: dict[str, list[dict]] = {}
-    for r in runs:
-        by.setdefault(r["label"], []).append(r)
+    for r, name in zip(runs, setting_names(runs), strict=True):
+        by.setdefault(name, []).append(r)
     rows = []
     for label, rs in by.items():
         def last(key, rs=rs):
@@ -412,25 +421,29 @@ def write_report(runs: list[dict], out: Path) -> int:
 
     out.mkdir(parents=True, exist_ok=True)
     report = []
-    for k in sorted({r["spec"]["k"] for r in runs}, reverse=True):
-        ks = [r for r in runs if r["spec"]["k"] == k]
+    goal_of = {id(r): tuple(r["spec"].get("goal", GridWorldParams().goal)) for r in runs}
+    sections = {(r["spec"]["k"], goal_of[id(r)]) for r in runs}  # the paper's goal first, then the others
+    for k, goal in sorted(sections, key=lambda kg: (-kg[0], kg[1] != GridWorldParams().goal, kg[1])):
+        ks = [r for r in runs if r["spec"]["k"] == k and goal_of[id(r)] == goal]
         groups: dict[str, list[dict]] = {}
-        for r in ks:
-            groups.setdefault(r["label"], []).append(r)
-        params = GridWorldParams()
-        figure2(groups, out / f"figure2_k{k}.png", k, params)
-        figure3(groups, out / f"figure3_k{k}.png")
-        figure4(groups, out / f"figure4_k{k}.png", k, params)
+        for r, name in zip(ks, setting_names(ks), strict=True):  # seeds pooled, never two settings
+            groups.setdefault(name, []).append(r)
+        params = GridWorldParams(goal=goal)
+        tag = "" if params == GridWorldParams() else f"_g{goal[0]:g},{goal[1]:g}"
+        figure2(groups, out / f"figure2_k{k}{tag}.png", k, params)
+        figure3(groups, out / f"figure3_k{k}{tag}.png")
+        figure4(groups, out / f"figure4_k{k}{tag}.png", k, params)
         rows, md = results_table(ks)
         env = ks[0]["spec"]["env_id"] + ("" if k in (5, 10) else f" with rollout_length={k}, a variant")
-        report.append(f"## k = {k} ({env})\n\n{md}\n{plain_words(rows)}\n")
+        at = "" if not tag else f", goal ({goal[0]:g}, {goal[1]:g})"
+        report.append(f"## k = {k} ({env}{at})\n\n{md}\n{plain_words(rows)}\n")
     text = ("# eor reproduce gridworld: results\n\nColumns: normalized score of the final deterministic policy "
             "(100 = optimal, 0 = random); mean Q at buffer inputs (final, and max over training); Q error = "
             "min_j Q_j(s', pi(s')) - Q^pi(s', pi(s')) at edge-of-reach / other buffer next states (last "
             "diagnostic at which the buffer held such states; n/a: never); share of buffer next states that "
             "are edge-of-reach (final); share of buffer "
             "transitions patched (OraclePatch, mean over epochs); mean final state of the evaluation "
-            "episodes (goal (4, 8)).\n\n" + "\n".join(report))
+            "episodes (goal (4, 8) unless a section names another).\n\n" + "\n".join(report))
     atomic_write_bytes(out / "results.md", text.encode())
     print("\n" + text)
     print(f"Figures: {', '.join(sorted(p.name for p in out.glob('figure*.png')))} in {out}/")

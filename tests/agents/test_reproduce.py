@@ -73,6 +73,14 @@ def test_plot_draws_figures_and_table_for_given_run_directories(tmp_path, capsys
     assert not list(figs.glob(".*"))  # no temp files left
     assert main(["reproduce", "gridworld", "--plot", str(tmp_path), "--figures", str(tmp_path / "x")]) == 2
     assert re.search("not a grid-world run directory", capsys.readouterr().err)
+    # two settings under one agent label (width 64 and width 32 here) and a run at another goal: never pooled
+    wide = run_gridworld(GridRunSpec(**{**base.__dict__, "hidden": 32}), tmp_path / "runs")
+    goal = run_gridworld(GridRunSpec(**{**base.__dict__, "goal": (2.0, 4.0)}), tmp_path / "runs")
+    mixed = tmp_path / "mixed"
+    assert main(["reproduce", "gridworld", "--plot", *map(str, [*runs, wide, goal]), "--figures", str(mixed)]) == 0
+    text = (mixed / "results.md").read_text()
+    assert "| SAC [k=5] w64 r32 G2 E1 | 2 |" in text and "| SAC [k=5] w32 r32 G2 E1 | 1 |" in text
+    assert "## k = 5 (eor/GridWorldRolloutK5-v0, goal (2, 4))" in text and (mixed / "figure2_k5_g2,4.png").exists()
     (runs[1] / "history.pt").unlink()  # as in a run that has not finished
     assert main(["reproduce", "gridworld", "--plot", str(runs[1]), "--figures", str(tmp_path / "x")]) == 2
     assert re.search("no history.pt", capsys.readouterr().err)
