@@ -17,12 +17,13 @@ from functools import lru_cache
 
 import numpy as np
 
-from eor_envs.gridworld.core import GridWorldParams, edge_of_reach, sample_starts
+from eor_envs.gridworld.core import GridWorldParams, edge_of_reach, reward, sample_starts, step
 from eor_envs.gridworld.values import (
     OPTIMAL_RETURN,
     RANDOM_RETURN,
     estimate_reference_returns,
     policy_q_value,
+    policy_value,
     undiscounted_return,
 )
 from eor_envs.gridworld.values import normalized_score as _normalized_score
@@ -31,6 +32,10 @@ from .common.seeding import derive_seed
 
 DIAG_COLUMNS = ("q_err_edge", "q_err_other", "q_true_edge", "q_true_other", "var_edge", "var_other",
                 "diag_edge_states")
+# The same errors against the value the critic estimates: the soft (entropy-augmented) value of the stochastic
+# policy, Q_soft(s', a') = R(s') + gamma E[V_soft(s' + a')] (grid world only; see `GridWorldDiagnostics`).
+SOFT_COLUMNS = ("q_err_soft_edge", "q_err_soft_other", "q_true_soft_edge", "q_true_soft_other")
+SOFT_SAMPLES = 4  # rollouts per state: a 256-state mean's Monte Carlo error ~0.15; ~2 s a diagnostic at width 64
 
 
 def normalized_score(returns, params: GridWorldParams) -> np.ndarray:
@@ -62,6 +67,7 @@ class GridWorldDiagnostics:
     def __init__(self, params: GridWorldParams, rollout_length: int, seed: int = 0, eval_starts: int = 100,
                  num_states: int = 256, every: int = 5, tail_tol: float = 0.5):
         self.params, self.k, self.every, self.tail_tol = params, int(rollout_length), int(every), tail_tol
+        self.seed = seed
         self.num_states = int(num_states)
         self.starts = sample_starts(np.random.default_rng(derive_seed(seed, "eval_starts")), eval_starts, params)
         self.rng = np.random.default_rng(derive_seed(seed, "diagnostics"))
@@ -82,20 +88,21 @@ class GridWorldDiagnostics:
         out["q_mean"] = float(agent.q_values(arrays["obs"][idx], arrays["act"][idx]).mean())
         edge = edge_of_reach(arrays["next_obs"].astype(np.float64), self.k, self.params)
         out["edge_share_buffer"] = float(edge.mean())
-        out.update(dict.fromkeys(DIAG_COLUMNS, float("nan")))
+        out.update(dict.fromkeys(DIAG_COLUMNS + SOFT_COLUMNS, float("nan")))
         epoch = int(row["epoch"])
         if self.every and (epoch % self.every == 0 or epoch == 1 or epoch == trainer.config.epochs):
-            out.update(self.q_errors(agent, arrays["next_obs"], edge))
+            out.update(self.q_errors(agent, arrays["next_obs"], edge, epoch))
             self.history["diag_epochs"].append(epoch)
             if trainer.last_trajectories is not None:
                 self.history["trajectories"][epoch] = trainer.last_trajectories.copy()
         return out
 
-    def q_errors(self, agent, next_obs: np.ndarray, edge: np.ndarray) -> dict[str, float]:
+    def q_errors(self, agent, next_obs: np.ndarray, edge: np.ndarray, epoch: int = 0) -> dict[str, float]:
         res: dict[str, float] = {"diag_edge_states": int(min(edge.sum(), self.num_states))}
         for name, pool in (("edge", np.flatnonzero(edge)), ("other", np.flatnonzero(~edge))):
             if len(pool) == 0:
                 res[f"q_err_{name}"] = res[f"q_true_{name}"] = res[f"var_{name}"] = float("nan")
+                res[f"q_err_soft_{name}"] = res[f"q_true_soft_{name}"] = float("nan")
                 self.history[f"var_{name}"].append(np.zeros(0, dtype=np.float32))
                 continue
             pick = self.rng.choice(pool, size=min(self.num_states, len(pool)), replace=False)
@@ -106,6 +113,29 @@ class GridWorldDiagnostics:
             var = qs.var(axis=0) if qs.shape[0] > 1 else np.zeros(qs.shape[1])
             res[f"q_err_{name}"] = float((qs.min(axis=0) - true).mean())
             res[f"q_true_{name}"] = float(true.mean())
+            soft = self.soft_q_value(agent, s, a, epoch, name)
+            res[f"q_err_soft_{name}"] = float((qs.min(axis=0) - soft).mean())
+            res[f"q_true_soft_{name}"] = float(soft.mean())
             res[f"var_{name}"] = float(var.mean())
             self.history[f"var_{name}"].append(var.astype(np.float32))
         return res
+
+    def soft_q_value(self, agent, s: np.ndarray, a: np.ndarray, epoch: int, pool: str) -> np.ndarray:
+        """Q_soft(s, a) of the agent's stochastic policy: R(s) + gamma E[sum_t gamma^t (R(s_t) - alpha log pi)]
+        from s + clip(a), `SOFT_SAMPLES` rollouts per state. The noise comes from a generator seeded per
+        (seed, epoch, pool), so training's streams and this object's RNG are untouched and a resumed run
+        repeats these numbers."""
+        import torch
+
+        if not hasattr(agent, "sample_with_log_prob"):
+            return np.full(len(s), np.nan)
+        gen = torch.Generator(device=agent.device)
+        gen.manual_seed(derive_seed(self.seed, "soft_values", epoch, pool))
+        alpha = float(agent.alpha.detach()) if hasattr(agent.alpha, "detach") else float(agent.alpha)
+
+        def policy(x):
+            act, logp = agent.sample_with_log_prob(x, generator=gen)
+            return act, -alpha * logp
+        nxt = step(s, np.asarray(a, dtype=np.float64), self.params)
+        v = policy_value(policy, nxt, self.params, tail_tol=self.tail_tol, samples=SOFT_SAMPLES)  # [n]
+        return reward(s, self.params) + self.params.gamma * v

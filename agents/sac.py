@@ -223,10 +223,12 @@ class SAC:
         return a[0] if single else a
 
     @torch.no_grad()
-    def sample_with_log_prob(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(actions [n, act_dim] ~ pi(.|s), log pi(a|s) [n]) for observations [n, obs_dim]."""
+    def sample_with_log_prob(self, obs: np.ndarray, generator: torch.Generator | None = None
+                             ) -> tuple[np.ndarray, np.ndarray]:
+        """(actions [n, act_dim] ~ pi(.|s), log pi(a|s) [n]) for observations [n, obs_dim]; the noise comes from
+        `generator` if given (a diagnostic's own, leaving training's stream alone), else the agent's."""
         o = torch.as_tensor(np.asarray(obs, dtype=np.float32), device=self.device)
-        a, logp = self.actor(o, generator=self.generator)
+        a, logp = self.actor(o, generator=self.generator if generator is None else generator)
         return a.float().cpu().numpy(), logp.float().cpu().numpy()
 
     @torch.no_grad()

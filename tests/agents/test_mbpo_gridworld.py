@@ -9,6 +9,7 @@ import json
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch
 
 import eor_envs  # noqa: F401
 from agents.gridworld import GridRunSpec, run_gridworld
@@ -16,7 +17,7 @@ from agents.mbpo import MBPO, MBPOConfig
 from agents.oracle_patch import OraclePatch
 from agents.sac import SAC, SACConfig
 from eor_envs.gridworld.core import DEFAULT_PARAMS, edge_of_reach
-from eor_envs.gridworld.values import policy_value
+from eor_envs.gridworld.values import policy_q_value, policy_value
 
 TINY = {"hidden": 16, "layers": 2, "num_rollouts": 64, "updates_per_epoch": 10, "diag_every": 1,
         "checkpoint_every": 1}
@@ -114,6 +115,38 @@ def test_soft_oracle_patch_adds_the_entropy_bonus_of_every_step():
     assert plain["patch_mask"].all() and soft["patch_mask"].all()
     bonus = -_ZeroPolicyWithEntropy.alpha * _ZeroPolicyWithEntropy.logp / (1 - 0.99)  # 15
     np.testing.assert_allclose(soft["patch_value"] - plain["patch_value"], bonus, atol=1e-3)
+
+
+def test_the_soft_q_error_compares_the_critic_with_the_value_it_estimates():
+    """The diagnostics' soft columns: Q_soft(s, a) = R(s) + gamma * (V^pi(s') + the entropy bonus of every step
+    from s'), for a policy whose value is known; and computing them leaves training's noise stream alone."""
+    from agents.gridworld_diagnostics import GridWorldDiagnostics
+
+    class Agent(_ZeroPolicyWithEntropy):
+        device = "cpu"
+
+        def sample_with_log_prob(self, obs, generator=None):
+            assert generator is not None  # the diagnostic's own, never the agent's
+            return super().sample_with_log_prob(obs)
+
+    diag = GridWorldDiagnostics(DEFAULT_PARAMS, 5, tail_tol=1e-3)
+    s = np.array([[0.0, 0.0], [4.0, 8.0], [6.5, -3.0]])
+    a = np.array([[1.0, 1.0], [0.0, 0.0], [-0.5, 0.2]])
+    soft = diag.soft_q_value(Agent(), s, a, epoch=5, pool="other")
+    plain = policy_q_value(_ZeroPolicyAgent().act, s, a, tail_tol=1e-4)
+    bonus = 0.99 * -Agent.alpha * Agent.logp / (1 - 0.99)  # from s' on: gamma * 0.15 / (1 - gamma)
+    np.testing.assert_allclose(soft - plain, bonus, atol=2e-3)
+
+    tr = _trainer(k=5, n=64, updates=2)
+    tr.collect()
+    arrays = tr.buffer.arrays()
+    edge = edge_of_reach(arrays["next_obs"].astype(np.float64), 5)
+    before = tr.agent.generator.get_state().clone()
+    res = diag.q_errors(tr.agent, arrays["next_obs"], edge, epoch=1)
+    assert torch.equal(tr.agent.generator.get_state(), before)
+    assert np.isfinite(res["q_err_soft_other"]) and np.isfinite(res["q_true_soft_other"])
+    again = GridWorldDiagnostics(DEFAULT_PARAMS, 5, tail_tol=1e-3).q_errors(tr.agent, arrays["next_obs"], edge, epoch=1)
+    np.testing.assert_equal(again, res)  # seeded per (seed, epoch, pool): a resumed run repeats these numbers
 
 
 def test_oracle_patch_in_the_loop_marks_buffer_edge_transitions():
