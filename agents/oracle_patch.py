@@ -14,7 +14,11 @@ value, which the issue specifies and which is close to SAC's soft value once alp
 down. `soft=True` patches the soft value sum_t gamma^t (r_t - alpha log pi(a_t|s_t)) with the
 agent's alpha at the refresh, the quantity the critic estimates: needed when alpha stays large
 (a fixed alpha of 0.1 adds up to 0.1 log 4 / (1 - gamma) = 13.9 to every soft value, so a plain patch
-would make edge-of-reach states look that much worse than the rest). Measured (docs/gridworld_study.md): where
+would make edge-of-reach states look that much worse than the rest). The bonus has the entropy's sign: under
+auto alpha the entropy is tuned to -2, the soft values lie *below* the plain ones, and a plain patch makes
+edge-of-reach states look *better* than the critic's own targets elsewhere (a review measured plain 90.1 vs
+soft 80.1 at the same states, SAC-OraclePatch k = 10 with 50 epochs kept, seed 0; 0 vs -207 at saturated far
+states of an alpha-0.1 run): a small pull toward the edge in the default runs. Measured (docs/gridworld_study.md): where
 the policy saturates (tanh of |u| >> 1) -alpha log pi dominates, and soft patches at k = 10 reached
 -650; neither form stopped the policy from parking. Only transitions whose next state is
 edge-of-reach (exact, `eor_envs.gridworld.core.edge_of_reach`, for the env's k and start box)
