@@ -129,9 +129,10 @@ class GridWorldDiagnostics:
 
         if not hasattr(agent, "sample_with_log_prob"):
             return np.full(len(s), np.nan)
-        gen = torch.Generator(device=agent.device)
+        gen = torch.Generator(device=getattr(agent, "device", "cpu"))
         gen.manual_seed(derive_seed(self.seed, "soft_values", epoch, pool))
-        alpha = float(agent.alpha.detach()) if hasattr(agent.alpha, "detach") else float(agent.alpha)
+        alpha = getattr(agent, "alpha", 0.0)
+        alpha = float(alpha.detach()) if hasattr(alpha, "detach") else float(alpha)
 
         def policy(x):
             act, logp = agent.sample_with_log_prob(x, generator=gen)

@@ -10,11 +10,12 @@ that of a policy at most `patch_every` (else `updates_per_epoch`) updates old.
 What is patched in: V^pi(s') of the stochastic policy, one Monte Carlo rollout per state
 (`samples`), truncated after T steps with T chosen so that the tail gamma^T/(1-gamma) <= tail_tol
 (`eor_envs.gridworld.values.policy_value`). By default it is the plain (not entropy-augmented)
-value, which the issue specifies and which is close to SAC's soft value once alpha has been tuned
-down. `soft=True` patches the soft value sum_t gamma^t (r_t - alpha log pi(a_t|s_t)) with the
+value, which the issue specifies; it differs from SAC's soft value by ~alpha H gamma/(1-gamma), signed (below).
+`soft=True` patches the soft value sum_t gamma^t (r_t - alpha log pi(a_t|s_t)) with the
 agent's alpha at the refresh, the quantity the critic estimates: needed when alpha stays large
-(a fixed alpha of 0.1 adds up to 0.1 log 4 / (1 - gamma) = 13.9 to every soft value, so a plain patch
-would make edge-of-reach states look that much worse than the rest). The bonus has the entropy's sign: under
+(a fixed alpha of 0.1 with a positive entropy adds up to 0.1 log 4 / (1 - gamma) = 13.9 to the soft values, and
+a plain patch then makes edge-of-reach states look that much worse than the rest; where the policy saturates the
+entropy is very negative and the sign flips). The bonus has the entropy's sign: under
 auto alpha the entropy is tuned to -2, the soft values lie *below* the plain ones, and a plain patch makes
 edge-of-reach states look *better* than the critic's own targets elsewhere (a review measured plain 90.1 vs
 soft 80.1 at the same states, SAC-OraclePatch k = 10 with 50 epochs kept, seed 0; 0 vs -207 at saturated far

@@ -135,7 +135,8 @@ LEARNED_SCORE = 50.0  # normalized score (100 = optimal, 0 = random) at which a 
 def overestimates(q_err, alpha, entropy, gamma: float = 0.99, by: float = OVERESTIMATE_BY):
     """Whether the estimate minus the true value `q_err` exceeds `by` plus the entropy bonus a soft critic
     adds to the rewards-only true value, ~alpha * H * gamma / (1 - gamma) (13 at a fixed alpha = 0.1 with
-    H ~ 1.36; ~-0.2 at auto alpha's typical 1e-3 with H ~ -2). Signed: with a negative entropy the soft value
+    H ~ 1.36; -7 at alpha 0.036 with H ~ -2, where auto alpha ends in runs that learned; median final auto
+    alpha over the archive ~9e-3). Signed: with a negative entropy the soft value
     lies below the rewards-only one, so a critic above the latter by less than `by` can still overestimate its
     own (soft) target. Elementwise; NaN errors are False (not shown to)."""
     bonus = np.nan_to_num(np.asarray(alpha) * np.asarray(entropy)) * gamma / (1.0 - gamma)
