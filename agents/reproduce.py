@@ -19,12 +19,8 @@ Runs resume from their checkpoints (`--no-resume` to start over).
 from __future__ import annotations
 
 import contextlib
-import json
 import multiprocessing as mp
-import os
-import shutil
 import signal
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +28,7 @@ import numpy as np
 from eor_envs.atomic import atomic_write_bytes
 
 from .gridworld import GridRunSpec, run_gridworld
+from .study_archive import ARCHIVED, archive_runs
 
 PRESETS: dict[str, dict] = {
     # RAVL (N=3, eta=1): the paper's weight at the cheapest ensemble. It stays bounded for ~20 epochs, its
@@ -209,75 +206,6 @@ def summarize(root: Path) -> str:
         r["label"] = run_label(r["spec"])
         groups.setdefault(group_of(d.name), []).append(r)
     return "\n".join(f"#### {g}\n\n{results_table(rs)[1]}" for g, rs in sorted(groups.items()))
-
-
-ARCHIVED = ("spec.json", "metrics.csv", "history.pt", "policy.pt", "critics.pt")  # ~250 KB a run at width 64
-
-
-def archive_runs(src: Path, dst: Path, finished_only: bool = False) -> list[str]:
-    """Copy what `--summarize`, the figures and `eor evaluate` need of every run under `src` (not the
-    checkpoint, which holds the whole buffer) to `dst/<run>/`, each file written atomically; returns the
-    runs copied. `results/gridworld/` in the repository is such an archive: run directories are
-    git-ignored, so without it a fresh checkout would lose every measured number behind the docs' tables.
-    finished_only: skip runs short of their planned epochs and runs a live worker has claimed (a study
-    worker's directory while it trains), so archiving beside running workers copies only what is done."""
-    from .study_claims import claim_alive, claims_lock, is_finished
-
-    copied = []
-    with claims_lock(Path(dst)):  # one archiver at a time per archive (their swaps share .archive-tmp/)
-        for d in sorted(p for p in Path(src).iterdir()
-                        if (p / "metrics.csv").is_file() and (p / "spec.json").is_file()):
-            spec = GridRunSpec.from_json(json.loads((d / "spec.json").read_text()))
-            finished = is_finished(d, spec) and not ((d / "claim").exists() and claim_alive(d / "claim"))
-            if finished_only and not finished:
-                continue
-            if not finished and _finished_copy(Path(dst) / d.name):
-                continue  # never replace a finished copy by a run that has started over or is still training
-            _replace_dir(Path(dst) / d.name,
-                         {name: (d / name).read_bytes() for name in ARCHIVED if (d / name).is_file()})
-            copied.append(d.name)
-    return copied
-
-
-def _finished_copy(run_dir: Path) -> bool:
-    """Whether an archived run dir is finished by its own spec.json (a run continued to more epochs shares its
-    name and has rewritten its spec in the source)."""
-    from .study_claims import is_finished
-
-    try:
-        return is_finished(run_dir, GridRunSpec.from_json(json.loads((run_dir / "spec.json").read_text())))
-    except (OSError, ValueError, TypeError):
-        return False
-
-
-def _replace_dir(target: Path, files: dict[str, bytes]) -> None:
-    """Make `target` hold exactly `files`, all at once: written into a temp directory, then renamed into place
-    (the old copy is renamed aside first and removed after), so a crash leaves the old or the new copy, never a
-    mix. The temp directory `.archive-tmp/` holds no metrics.csv of its own, so readers of the archive skip it."""
-    work = target.parent / ".archive-tmp"
-    work.mkdir(parents=True, exist_ok=True)
-    old = work / f"{target.name}.old"
-    if old.is_dir() and not target.exists():  # a crash between the two renames below: put the old copy back
-        os.rename(old, target)
-    tmp = Path(tempfile.mkdtemp(dir=work, prefix=f"{target.name}.new-"))
-    try:
-        os.chmod(tmp, 0o755)  # (mkdtemp makes it 0700)
-        for name, data in files.items():
-            atomic_write_bytes(tmp / name, data)
-        shutil.rmtree(old, ignore_errors=True)
-        if target.exists():
-            os.rename(target, old)
-        try:
-            os.rename(tmp, target)
-        except OSError:
-            if old.is_dir():
-                os.rename(old, target)
-            raise
-        shutil.rmtree(old, ignore_errors=True)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-        with contextlib.suppress(OSError):
-            work.rmdir()  # gone when empty
 
 
 @contextlib.contextmanager

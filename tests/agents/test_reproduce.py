@@ -29,7 +29,7 @@ def test_reproduce_gridworld_tiny_writes_figures_and_table(tmp_path, capsys):
 def test_probe_reports_critic_and_true_values_of_a_run(tmp_path, capsys):
     from agents.gridworld import GridRunSpec, run_gridworld
     from agents.gridworld_probe import load_run_agent, probe, probe_report
-    from agents.reproduce import archive_runs
+    from agents.study_archive import archive_runs
     from eor_envs.gridworld.core import GridWorldParams
 
     spec = GridRunSpec(epochs=1, num_rollouts=32, updates_per_epoch=2, checkpoint_every=1, diag_every=1)
@@ -273,7 +273,7 @@ def test_archiving_finished_runs_skips_unfinished_and_live_claimed_ones(tmp_path
     assert "archived 2 run(s)" in capsys.readouterr().out
     assert sorted(p.name for p in dst.iterdir() if not p.name.startswith(".")) == ["done", "stale"]  # (.claims.lock)
     assert not (dst / "stale" / "claim").exists()  # claims are not archived
-    from agents.reproduce import archive_runs
+    from agents.study_archive import archive_runs
 
     assert archive_runs(src, tmp_path / "all") == ["done", "short", "stale", "training"]
     assert main(["reproduce", "gridworld", "--out", str(src), "--finished"]) == 2
@@ -281,7 +281,7 @@ def test_archiving_finished_runs_skips_unfinished_and_live_claimed_ones(tmp_path
 
 
 def test_archiving_never_replaces_a_finished_copy_by_a_restarted_run_and_swaps_whole_dirs(tmp_path):
-    from agents.reproduce import _replace_dir, archive_runs
+    from agents.study_archive import _replace_dir, archive_runs
 
     src, dst = tmp_path / "runs", tmp_path / "archive"
     d = _write_run(src, "run", 0, [10, 99], [50, 90], [-20, -5])
@@ -293,7 +293,7 @@ def test_archiving_never_replaces_a_finished_copy_by_a_restarted_run_and_swaps_w
     (d / "metrics.csv").write_text((d / "metrics.csv").read_text().splitlines()[0] + "\n")
     assert archive_runs(src, dst) == []
     assert (dst / "run" / "policy.pt").read_bytes() == b"old policy" and (dst / "run" / "history.pt").exists()
-    import agents.reproduce as reproduce
+    import agents.study_archive as study_archive
 
     real = os.rename
 
@@ -302,12 +302,12 @@ def test_archiving_never_replaces_a_finished_copy_by_a_restarted_run_and_swaps_w
             raise OSError("disk full")
         return real(a, b)
 
-    reproduce.os.rename = failing
+    study_archive.os.rename = failing
     try:
         with pytest.raises(OSError, match="disk full"):
             _replace_dir(dst / "run", {"metrics.csv": b"epoch\n"})
     finally:
-        reproduce.os.rename = real
+        study_archive.os.rename = real
     assert (dst / "run" / "policy.pt").read_bytes() == b"old policy"
     # a crash between the swap's two renames leaves the old copy aside: the next swap of that run restores it first
     work = dst / ".archive-tmp"
@@ -329,7 +329,7 @@ def test_a_negative_entropy_lowers_the_allowance_below_the_rewards_only_value():
 
 def test_a_run_continued_to_more_epochs_does_not_replace_its_finished_archived_copy(tmp_path):
     from agents.gridworld import GridRunSpec
-    from agents.reproduce import archive_runs
+    from agents.study_archive import archive_runs
 
     src, dst = tmp_path / "runs", tmp_path / "archive"
     d = _write_run(src, "run", 0, [10, 99], [50, 90], [-20, -5])  # finished at its 2 epochs
