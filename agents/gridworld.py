@@ -68,9 +68,14 @@ class GridRunSpec:
             raise ValueError("soft_patch applies to the oracle agent only")
         if self.alpha is not None and not self.alpha > 0:
             raise ValueError(f"alpha must be > 0 (or None for auto-tuning), got {self.alpha}")
-        if self.diag_every < 0 or self.checkpoint_every < 1 or self.patch_every < 0:
-            raise ValueError(f"need diag_every >= 0 (0: off), checkpoint_every >= 1 and patch_every >= 0, got "
-                             f"{self.diag_every}, {self.checkpoint_every}, {self.patch_every}")
+        if self.diag_every < 0:
+            raise ValueError(f"diag_every must be >= 0 (0: off), got {self.diag_every}")
+        self.mbpo_config()  # the loop's own checks (epochs, intervals), at construction
+
+    def mbpo_config(self) -> MBPOConfig:
+        return MBPOConfig(epochs=self.epochs, num_rollouts=self.num_rollouts, updates_per_epoch=self.updates_per_epoch,
+                          buffer_retain_epochs=self.buffer_retain_epochs, patch_every=self.patch_every,
+                          checkpoint_every=self.checkpoint_every)
 
     @property
     def env_id(self) -> str:
@@ -168,10 +173,8 @@ def run_gridworld(spec: GridRunSpec, out_dir: str | Path, device: str = "cpu", r
     params = GridWorldParams(goal=spec.goal)
     agent = SAC(sac_config_for(spec, device), seed=spec.seed)
     hook = OraclePatch(params, spec.k, soft=spec.soft_patch) if spec.agent == "oracle" else None
-    cfg = MBPOConfig(epochs=spec.epochs, num_rollouts=spec.num_rollouts, updates_per_epoch=spec.updates_per_epoch,
-                     buffer_retain_epochs=spec.buffer_retain_epochs, patch_every=spec.patch_every,
-                     checkpoint_every=spec.checkpoint_every)
-    trainer = MBPO(agent, env, cfg, seed=spec.seed, patch_hook=hook, batch_size=spec.batch_size, device=device)
+    trainer = MBPO(agent, env, spec.mbpo_config(), seed=spec.seed, patch_hook=hook, batch_size=spec.batch_size,
+                   device=device)
     diag = GridWorldDiagnostics(params, spec.k, seed=spec.seed, every=spec.diag_every)
     t0, c0 = time.time(), time.process_time()
 
