@@ -25,7 +25,6 @@ from its checkpoint; a finished run is extended by asking for more epochs.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import time
@@ -206,8 +205,10 @@ def _check_resumable(run_dir: Path, spec: OfflineSpec) -> None:
 
 def _model_sha256(env) -> str | None:
     """The learned model file's checksum (None for the oracle and model-free runs)."""
+    from eor_envs.data.manifest import file_sha256
+
     path = getattr(getattr(env, "unwrapped", env), "model_path", None) if env is not None else None
-    return None if path is None else hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    return None if path is None else file_sha256(Path(path))
 
 
 def train_offline(spec: OfflineSpec, out_dir: str | Path = "runs/offline", device: str = "cpu",
