@@ -350,10 +350,12 @@ def write_report(runs: list[dict], out: Path) -> int:
 
     out.mkdir(parents=True, exist_ok=True)
     report = []
-    goal_of = {id(r): tuple(r["spec"].get("goal", GridWorldParams().goal)) for r in runs}
-    sections = {(r["spec"]["k"], goal_of[id(r)]) for r in runs}  # the paper's goal first, then the others
+    def section(r) -> tuple[int, tuple]:
+        return r["spec"]["k"], tuple(r["spec"].get("goal", GridWorldParams().goal))
+
+    sections = {section(r) for r in runs}  # the paper's goal first, then the others
     for k, goal in sorted(sections, key=lambda kg: (-kg[0], kg[1] != GridWorldParams().goal, kg[1])):
-        ks = [r for r in runs if r["spec"]["k"] == k and goal_of[id(r)] == goal]
+        ks = [r for r in runs if section(r) == (k, goal)]
         groups: dict[str, list[dict]] = {}
         for r, name in zip(ks, setting_names(ks), strict=True):  # seeds pooled, never two settings
             groups.setdefault(name, []).append(r)
