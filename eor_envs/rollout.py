@@ -23,6 +23,9 @@ Semantics of `TruncatedRolloutVectorEnv`:
     unchanged, give reward 0 and repeat its done flags, until it is reset.
   * `info["edge_of_reach"]` flags next states that are edge-of-reach with respect to the env's
     own start sampler and k, where the dynamics can decide it exactly (grid world).
+  * Infos follow Gymnasium's vector convention: each key comes with a boolean `"_key"` mask of the
+    envs it is valid for (the dynamics' own keys: the envs that stepped). `reset(seed=...)` takes one
+    int: every env draws from one generator (a list of per-env seeds is refused).
 """
 
 from __future__ import annotations
@@ -83,14 +86,32 @@ class ArrayStarts:
     """Start states drawn uniformly, with replacement, from a fixed array (e.g. a dataset's states)."""
 
     def __init__(self, states):
-        self.states = np.asarray(states)
-        if self.states.ndim != 2 or len(self.states) == 0:
-            raise ValueError(f"start states must be a non-empty [n, state_dim] array, got {self.states.shape}")
-        if not np.issubdtype(self.states.dtype, np.number) or not np.isfinite(self.states).all():
+        states = np.asarray(states)
+        if states.ndim != 2 or len(states) == 0:
+            raise ValueError(f"start states must be a non-empty [n, state_dim] array, got {states.shape}")
+        if not np.issubdtype(states.dtype, np.number) or not np.isfinite(states).all():
             raise ValueError("start states must be finite numbers")
+        self.states = states.astype(np.float64, copy=False)  # the envs' float64 states, whatever was given
 
     def sample(self, rng: np.random.Generator, num: int) -> np.ndarray:
         return self.states[rng.integers(0, len(self.states), size=num)]
+
+
+def check_seed(seed) -> None:
+    """A native vector env draws all its envs from one generator, so it takes one int seed; Gymnasium's
+    `sync` form also takes a list (one seed per env), which would silently mean something else here."""
+    if isinstance(seed, list | tuple | np.ndarray):
+        raise ValueError(f"a native vector env takes one int seed for all its envs, got {type(seed).__name__} "
+                         f"{seed!r} (per-env seeds need vectorization_mode='sync')")
+
+
+def batch_of_one(value, shape: tuple, what: str = "action") -> np.ndarray:
+    """A single env's action (or state) as a batch of one, its shape checked first, so the error names
+    the shape the user must give, not the batched one."""
+    value = np.asarray(value)
+    if value.shape != tuple(shape):
+        raise ValueError(f"{what} must have shape {tuple(shape)}, got {value.shape}")
+    return value[None]
 
 
 def _check_starts(dynamics: BatchedDynamics, starts: StartStates) -> None:
@@ -144,6 +165,7 @@ class TruncatedRolloutVectorEnv(VectorEnv):
         return view
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        check_seed(seed)
         super().reset(seed=seed)  # seeds self.np_random (Gymnasium's seeding)
         options = dict(options or {})
         mask = options.pop("reset_mask", None)
@@ -167,12 +189,12 @@ class TruncatedRolloutVectorEnv(VectorEnv):
             self._terminated[mask] = False
             self._truncated[mask] = False
         self._obs = self._observe(self._states)
-        return self._obs, {"rollout_step": self._t.copy()}
+        return self._obs, {"rollout_step": self._t.copy(), "_rollout_step": np.ones(self.num_envs, dtype=bool)}
 
     def _observe(self, states: np.ndarray) -> np.ndarray:
         """Observations that share no memory with the states (grid world: obs = state), so a caller that
         edits its observations in place cannot move the envs."""
-        obs = self.dynamics.observe(states)
+        obs = np.asarray(self.dynamics.observe(states), dtype=self.single_observation_space.dtype)
         return obs.copy() if np.may_share_memory(obs, states) else obs
 
     def step(self, actions):
@@ -180,6 +202,7 @@ class TruncatedRolloutVectorEnv(VectorEnv):
             raise gym.error.ResetNeeded("call reset() before step()")
         actions = self.dynamics.validate_actions(actions, self.num_envs)
         done = self._terminated | self._truncated
+        stepped = ~done
         if not done.any():  # the common case: one batched call, no masking copies
             nxt, rew, term, info = self.dynamics.step(self._states, actions, self.np_random)
             self._info_fields = _fields(info)
@@ -199,13 +222,15 @@ class TruncatedRolloutVectorEnv(VectorEnv):
             for key, val in i_r.items():
                 info[key][run] = val
             self._t[run] += 1
+        info.update({f"_{key}": stepped.copy() for key in list(info)})  # Gymnasium's per-key env masks
         self._states = nxt
         self._terminated = np.asarray(term, dtype=bool)
         self._truncated = (self._t >= self.rollout_length) & ~self._terminated
-        info["rollout_step"] = self._t.copy()
+        every = np.ones(self.num_envs, dtype=bool)
+        info["rollout_step"], info["_rollout_step"] = self._t.copy(), every
         edge = self.dynamics.edge_of_reach(nxt, self.rollout_length, self.starts)
-        if edge is not None:
-            info["edge_of_reach"] = edge & ~done  # an env done before this step made no transition
+        if edge is not None:  # an env done before this step made no transition: False, and valid
+            info["edge_of_reach"], info["_edge_of_reach"] = edge & ~done, every.copy()
         self._obs = self._observe(nxt)
         return self._obs, rew, self._terminated.copy(), self._truncated.copy(), info
 
@@ -215,9 +240,11 @@ class SingleRolloutEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, vector_env: TruncatedRolloutVectorEnv):
+    def __init__(self, vector_env: TruncatedRolloutVectorEnv, render_mode: str | None = None):
         if vector_env.num_envs != 1:
             raise ValueError("SingleRolloutEnv wraps a vector env with num_envs == 1")
+        if render_mode is not None:  # gym.make passes it only when the user gives one
+            raise ValueError(f"rollout envs do not render (render_modes []), got render_mode={render_mode!r}")
         self.vector_env = vector_env
         self.observation_space = vector_env.single_observation_space
         self.action_space = vector_env.single_action_space
@@ -231,8 +258,17 @@ class SingleRolloutEnv(gym.Env):
         return obs[0], _unbatch(info)
 
     def step(self, action):
-        obs, rew, term, trunc, info = self.vector_env.step(np.asarray(action)[None])
+        obs, rew, term, trunc, info = self.vector_env.step(batch_of_one(action, self.action_space.shape))
         return obs[0], float(rew[0]), bool(term[0]), bool(trunc[0]), _unbatch(info)
+
+    @property
+    def np_random(self) -> np.random.Generator:
+        """The generator the episodes draw from: the vector env's (this shell draws nothing itself)."""
+        return self.vector_env.np_random
+
+    @np_random.setter
+    def np_random(self, value: np.random.Generator) -> None:
+        self.vector_env.np_random = value
 
     def close(self):
         self.vector_env.close()  # e.g. the MuJoCo oracle's thread pool
@@ -245,4 +281,5 @@ def _fields(info: dict) -> dict:
 
 
 def _unbatch(info: dict) -> dict:
-    return {k: (v[0].item() if np.ndim(v[0]) == 0 else v[0]) for k, v in info.items()}
+    """A single env's info from a batch of one (without the vector form's `_key` masks)."""
+    return {k: (v[0].item() if np.ndim(v[0]) == 0 else v[0]) for k, v in info.items() if not k.startswith("_")}

@@ -111,3 +111,41 @@ def _start_options(env_id, state):
         nq = env.vector_env.dynamics.task.nq
         return {"qpos": state[:nq], "qvel": state[nq:]}
     return {"states": state}
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_vector_infos_carry_gymnasium_key_masks(env_id):
+    """Every info key of a native vector env has its boolean `_key` mask, as sync vector envs give."""
+    vec = make_vec(env_id, 3)
+    _, info = vec.reset(seed=0)
+    steps = [vec.step(vec.action_space.sample())[4] for _ in range(2)]
+    for inf in (info, *steps):
+        keys = [k for k in inf if not k.startswith("_")]
+        assert sorted(k for k in inf if k.startswith("_")) == sorted(f"_{k}" for k in keys)
+        for k in keys:
+            assert inf[f"_{k}"].dtype == bool and inf[f"_{k}"].shape == (3,)
+    single_info = make(env_id).reset(seed=0)[1]
+    assert not any(k.startswith("_") for k in single_info)
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_native_vector_envs_refuse_per_env_seed_lists(env_id):
+    vec = make_vec(env_id, 2)
+    with pytest.raises(ValueError, match="one int seed"):
+        vec.reset(seed=[1, 2])
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_single_env_np_random_is_the_one_episodes_draw_from(env_id):
+    env = make(env_id).unwrapped
+    starts = []
+    for _ in range(2):
+        env.np_random = np.random.default_rng(5)
+        starts.append(env.reset()[0])
+    np.testing.assert_array_equal(*starts)
+
+
+@pytest.mark.parametrize("env_id", [i for i in IDS if "Rollout" in i or "Oracle" in i or "Model" in i])
+def test_rollout_envs_refuse_a_render_mode(env_id):
+    with pytest.raises(ValueError, match="do not render"):
+        make(env_id, render_mode="rgb_array")

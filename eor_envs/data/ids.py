@@ -39,6 +39,16 @@ def shipped_dir() -> Path:
     return project_root() / "datasets"
 
 
+def recipes_dir() -> Path:
+    """`shipped_dir()` where it holds the recipes (manifest, policies), else a clear error: they live in the
+    checkout, which a non-editable `pip install .` leaves behind (its `shipped_dir()` is in site-packages)."""
+    path = shipped_dir()
+    if not (path / "manifest.json").is_file():
+        raise FileNotFoundError(f"no dataset recipes at {path} (manifest.json, policies/): eor's dataset commands "
+                                "run from a checkout installed editable (`pip install -e .`, as `make` does)")
+    return path
+
+
 def dataset_root() -> Path:
     """Root that built datasets are read from and written to: `$MINARI_DATASETS_PATH`, else `<project>/datasets`."""
     env = os.environ.get("MINARI_DATASETS_PATH")

@@ -28,7 +28,7 @@ from pathlib import Path
 
 from ..atomic import atomic_write_json
 from ..fingerprint import CONTENT_RTOL, Fingerprint, compare_fingerprints
-from .ids import dataset_path, parse_dataset_id, shipped_dir
+from .ids import dataset_path, parse_dataset_id, recipes_dir
 
 MANIFEST_NAME = "manifest.json"
 MAIN_FILE = "data/main_data.hdf5"
@@ -36,7 +36,7 @@ BUILD_RECORD = "eor_build.json"  # beside data/: this machine's checksums of wha
 
 
 def manifest_path() -> Path:
-    return shipped_dir() / MANIFEST_NAME
+    return recipes_dir() / MANIFEST_NAME
 
 
 def file_sha256(path: Path, chunk: int = 1 << 20) -> str:

@@ -24,7 +24,7 @@ import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
-from .ids import GRIDWORLD_ENV_ID, MUJOCO_TASKS, parse_dataset_id, shipped_dir
+from .ids import GRIDWORLD_ENV_ID, MUJOCO_TASKS, parse_dataset_id, recipes_dir
 from .reference import load_selection
 
 MUJOCO_SIZE = 100_000
@@ -130,4 +130,4 @@ def get_recipe(dataset_id: str) -> Recipe:
 
 def policy_path(source: Source) -> Path:
     """Absolute path of a source's policy file (sources store it relative to `datasets/`)."""
-    return shipped_dir() / source.policy
+    return recipes_dir() / source.policy

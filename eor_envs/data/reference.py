@@ -22,7 +22,7 @@ import numpy as np
 from ..atomic import atomic_write_json
 from ..gridworld import OPTIMAL_RETURN, RANDOM_RETURN
 from .collect import collect_episodes
-from .ids import MUJOCO_TASKS, parse_dataset_id, shipped_dir
+from .ids import MUJOCO_TASKS, parse_dataset_id, recipes_dir
 from .policies import ActorPolicy, UniformRandomPolicy
 
 REFERENCE_EPISODES = 100
@@ -31,7 +31,7 @@ SELECTION_SEED = 20_240_501  # evaluation episodes are seeded, so a re-run gives
 
 
 def policies_dir(task: str) -> Path:
-    return shipped_dir() / "policies" / task
+    return recipes_dir() / "policies" / task
 
 
 def mean_return(gym_id: str, policy, episodes: int, seed: int) -> tuple[float, float]:

@@ -57,7 +57,7 @@ def _validate(x, name: str, dim: int, num: int | None) -> np.ndarray:
     if a.ndim != 2 or a.shape[1] != dim or (num is not None and a.shape[0] != num):
         raise ValueError(f"{name} must have shape [{num if num is not None else 'n'}, {dim}], got {a.shape}")
     if not np.isfinite(a).all():
-        bad = tuple(np.argwhere(~np.isfinite(a))[0])
+        bad = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
         raise ValueError(f"{name} must be finite; got {a[bad]} at index {bad}")
     return a
 

@@ -8,7 +8,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ..rollout import BoxStarts, SingleRolloutEnv, StartStates, TruncatedRolloutVectorEnv
+from ..rollout import BoxStarts, SingleRolloutEnv, StartStates, TruncatedRolloutVectorEnv, batch_of_one, check_seed
 from . import core
 from .core import DEFAULT_PARAMS, GridWorldParams
 
@@ -80,14 +80,16 @@ class GridWorldVectorEnv(VectorEnv):
     R(s, a) = exp(-0.5 ||s - g||^2), g = (4, 8), at the state s in which the action is taken; in (0, 1].
 
     ## Starting State
-    Uniform on [-2, 2]^2 (mu0), seeded by `reset(seed=...)`; one generator for all envs (a `sync`
+    Uniform on [-2, 2]^2 (mu0), seeded by `reset(seed=...)` with one int; one generator for all envs (a `sync`
     vector env of single envs seeds env i with seed + i: the two modes draw different starts).
 
     ## Episode End
-    Never terminates; truncated after H = 30 steps. Vector autoreset: Gymnasium's NEXT_STEP mode.
+    Never terminates; truncated after H = 30 steps (by the env itself, so the spec's `max_episode_steps`
+    is None and `gym.make` adds no TimeLimit: the horizon is an argument). Vector autoreset: Gymnasium's
+    NEXT_STEP mode.
 
     ## Arguments
-    `num_envs`, `goal` (default (4, 8)), `horizon` (default 30), `render_mode` (`"rgb_array"`: env 0).
+    `num_envs`, `goal` (default (4, 8)), `horizon` (default 30), `render_mode` (`"rgb_array"`: one frame per env).
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"], "render_fps": 10}
@@ -106,6 +108,7 @@ class GridWorldVectorEnv(VectorEnv):
         self._needs_reset = np.zeros(self.num_envs, dtype=bool)
 
     def reset(self, *, seed=None, options=None):
+        check_seed(seed)
         super().reset(seed=seed)
         options = dict(options or {})
         if "states" in options:
@@ -139,7 +142,9 @@ class GridWorldVectorEnv(VectorEnv):
         if self.render_mode != "rgb_array":
             return None
         from .render import render_rgb
-        return render_rgb(self.params, None if self._states is None else self._states[:1])
+        if self._states is None:  # before the first reset: the map alone, once per env
+            return (render_rgb(self.params, None),) * self.num_envs
+        return tuple(render_rgb(self.params, self._states[i:i + 1]) for i in range(self.num_envs))
 
 
 class GridWorldEnv(gym.Env):
@@ -163,7 +168,7 @@ class GridWorldEnv(gym.Env):
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         if options and "states" in options:
-            options = {**options, "states": np.asarray(options["states"])[None]}
+            options = {**options, "states": batch_of_one(options["states"], (core.STATE_DIM,), 'options["states"]')}
         obs, info = self._vec.reset(seed=seed, options=options)
         self._ended = False
         return obs[0], info
@@ -172,7 +177,7 @@ class GridWorldEnv(gym.Env):
         # A single env does not autoreset (the vector core's NEXT_STEP mode would start a new episode here).
         if self._ended:
             raise gym.error.ResetNeeded(f"the episode was truncated at step {self.params.horizon}: call reset()")
-        obs, rew, term, trunc, info = self._vec.step(np.asarray(action)[None])
+        obs, rew, term, trunc, info = self._vec.step(batch_of_one(action, self.action_space.shape))
         self._ended = bool(term[0] or trunc[0])
         return obs[0], float(rew[0]), bool(term[0]), bool(trunc[0]), info
 
@@ -186,7 +191,8 @@ class GridWorldEnv(gym.Env):
         self._vec.np_random = value
 
     def render(self):
-        return self._vec.render()
+        frames = self._vec.render()
+        return None if frames is None else frames[0]
 
 
 # ----------------------------------------------------------------------------- rollout env
@@ -213,9 +219,10 @@ def make_rollout_vector_env(num_envs: int = 1, rollout_length: int = 10, goal=No
     return TruncatedRolloutVectorEnv(GridWorldDynamics(params), starts, num_envs, rollout_length)
 
 
-def make_rollout_env(rollout_length: int = 10, goal=None, starts: StartStates | None = None) -> SingleRolloutEnv:
+def make_rollout_env(rollout_length: int = 10, goal=None, starts: StartStates | None = None,
+                     render_mode: str | None = None) -> SingleRolloutEnv:
     """Entry point of `eor/GridWorldRollout-v0` for `gym.make`: the vector env of one."""
-    return SingleRolloutEnv(make_rollout_vector_env(1, rollout_length, goal, starts))
+    return SingleRolloutEnv(make_rollout_vector_env(1, rollout_length, goal, starts), render_mode)
 
 
 make_rollout_env.__doc__ += "\n" + make_rollout_vector_env.__doc__

@@ -101,8 +101,8 @@ def make_model_env(**kwargs) -> SingleRolloutEnv:
     """The single-env form of :func:`make_model_vector_env` (a vector env of one)."""
     if kwargs.pop("num_envs", 1) != 1:
         raise ValueError("the single-env form has num_envs == 1; use gym.make_vec for more")
-    kwargs.pop("render_mode", None)  # gym.make passes it; model envs do not render
-    return SingleRolloutEnv(make_model_vector_env(num_envs=1, **kwargs))
+    render_mode = kwargs.pop("render_mode", None)
+    return SingleRolloutEnv(make_model_vector_env(num_envs=1, **kwargs), render_mode)
 
 
 make_model_env.__doc__ = (make_model_env.__doc__ or "") + "\n\n" + (make_model_vector_env.__doc__ or "")

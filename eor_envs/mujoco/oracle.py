@@ -203,6 +203,7 @@ class OracleRolloutVectorEnv(TruncatedRolloutVectorEnv):
     def _with_state(self, info: dict) -> dict:
         qpos, qvel = self.dynamics.task.split_state(self._states)
         info["qpos"], info["qvel"] = qpos.copy(), qvel.copy()
+        info["_qpos"], info["_qvel"] = np.ones(self.num_envs, dtype=bool), np.ones(self.num_envs, dtype=bool)
         return info
 
     def step(self, actions):
@@ -211,6 +212,7 @@ class OracleRolloutVectorEnv(TruncatedRolloutVectorEnv):
         for key in self.dynamics.info_keys():
             if key not in info:
                 info[key] = np.zeros(self.num_envs, dtype=bool if key == "diverged" else np.float64)
+                info[f"_{key}"] = np.zeros(self.num_envs, dtype=bool)  # valid for no env
         return obs, rew, term, trunc, self._with_state(info)
 
     def reset(self, *, seed=None, options=None):
@@ -276,9 +278,11 @@ def make_oracle_vector_env(num_envs: int = 1, task: TaskSpec | str = "hopper", d
 
 
 def make_oracle_env(task: TaskSpec | str = "hopper", dataset_id: str | None = None, rollout_length: int = 5,
-                    num_threads: int | None = 1, starts: StartStates | None = None) -> SingleRolloutEnv:
+                    num_threads: int | None = 1, starts: StartStates | None = None,
+                    render_mode: str | None = None) -> SingleRolloutEnv:
     """Entry point of the oracle envs for `gym.make`: the vector env of one (one thread by default)."""
-    return SingleRolloutEnv(make_oracle_vector_env(1, task, dataset_id, rollout_length, num_threads, starts))
+    return SingleRolloutEnv(make_oracle_vector_env(1, task, dataset_id, rollout_length, num_threads, starts),
+                            render_mode)
 
 
 make_oracle_env.__doc__ += "\n" + make_oracle_vector_env.__doc__

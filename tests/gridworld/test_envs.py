@@ -30,8 +30,12 @@ def test_evaluation_env_clips_actions_and_rejects_nan():
     np.testing.assert_array_equal(obs, [1.0, -0.5])
     with pytest.raises(ValueError, match="finite"):
         env.step(np.array([np.nan, 0.0]))
-    with pytest.raises(ValueError, match=r"shape \[1, 2\]"):
-        env.step(np.zeros(3))
+    with pytest.raises(ValueError, match=r"action must have shape \(2,\), got \(3,\)"):
+        env.step(np.zeros(3))  # the single env's shape, not the batch of one it steps internally
+    with pytest.raises(ValueError, match=r"got \(1, 2\)"):
+        env.step(np.zeros((1, 2)))
+    with pytest.raises(ValueError, match=r"index \(0, 1\)"):  # plain ints, not np.int64(...)
+        gym.make_vec("eor/GridWorld-v0", num_envs=2).unwrapped.step(np.array([[0.0, np.inf], [0.0, 0.0]]))
 
 
 def test_vector_evaluation_env_autoresets_next_step():
@@ -51,6 +55,17 @@ def test_render_rgb_array_draws_reach_boxes():
     assert img.shape[2] == 3 and img.dtype == np.uint8
     red = (img[..., 0] > 200) & (img[..., 1] < 60)
     assert red.sum() > 100  # the k-step reach box outline
+
+
+def test_vector_render_gives_one_frame_per_env():
+    """Gymnasium's VectorEnv.render contract (RecordVideo and HumanRendering check it): a tuple of
+    num_envs frames, each drawing its own env's position."""
+    vec = gym.make_vec("eor/GridWorld-v0", num_envs=3, render_mode="rgb_array")
+    assert len(vec.render()) == 3  # before any reset: the map alone
+    vec.reset(options={"states": [[0.0, 0.0], [0.0, 0.0], [9.0, -9.0]]})
+    frames = vec.render()
+    assert isinstance(frames, tuple) and len(frames) == 3 and frames[0].ndim == 3
+    assert np.array_equal(frames[0], frames[1]) and not np.array_equal(frames[0], frames[2])
 
 
 @pytest.mark.parametrize("k", [1, 5, 10])
