@@ -49,3 +49,14 @@ def test_dataset_recipes_outside_a_checkout_give_a_clear_error(monkeypatch, tmp_
     from eor_envs.data.reference import policies_dir
     with pytest.raises(FileNotFoundError, match="no dataset recipes"):
         policies_dir("hopper")
+
+
+def test_the_packages_under_test_are_this_checkouts():
+    """A tests/ package named like a top-level one (tests/agents/__init__.py once was) makes pytest import
+    the test folder under that name, and the real modules then come from wherever the editable install
+    points: another checkout's code gets tested, or none (a plain install fails to import)."""
+    import agents
+    import eor_envs
+
+    for module in (agents, eor_envs):
+        assert Path(module.__file__).resolve().parent == ROOT / module.__name__, module.__file__

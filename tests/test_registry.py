@@ -32,9 +32,11 @@ def make_vec(env_id, n, **kw):
     return gym.make_vec(env_id, num_envs=n, **{**MAKE_KWARGS.get(env_id, {}), **kw})
 
 
-def rollout(env, seed, steps=12):
+def rollout(env, seed, steps=12, action_seed=0):
+    """Reset with `seed`, then step with actions drawn from `action_seed` (fixed by default, so two
+    rollouts differ only where the env's own seeding makes them differ)."""
     obs, _ = env.reset(seed=seed)
-    env.action_space.seed(seed)
+    env.action_space.seed(action_seed)
     out = [obs]
     for _ in range(steps):
         obs, rew, term, trunc, _ = env.step(env.action_space.sample())
@@ -65,7 +67,8 @@ def test_check_env(env_id):
 @pytest.mark.parametrize("env_id", IDS)
 def test_same_seed_same_trajectory(env_id):
     assert same(rollout(make(env_id), 7), rollout(make(env_id), 7))
-    assert not same(rollout(make(env_id), 7), rollout(make(env_id), 8))
+    a, b = rollout(make(env_id), 7), rollout(make(env_id), 8)  # same actions: only the env's seed differs
+    assert not np.array_equal(a[0], b[0]) and not same(a, b)
 
 
 @pytest.mark.parametrize("env_id", IDS)

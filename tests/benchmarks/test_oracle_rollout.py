@@ -109,10 +109,15 @@ def test_oracle_env_vs_raw_rollout_vs_gymnasium(benchmark, pool_states, n):
         raw_s.append(_timed(raw))
         gym_s.append(_timed(loop))
 
+    simulated = [0]  # transitions the env really simulates: a terminated rollout is not stepped again
+
     def rollouts():
         env.reset(options={"qpos": qpos, "qvel": qvel})
+        done, simulated[0] = np.zeros(n, dtype=bool), 0
         for t in range(K):
+            simulated[0] += int((~done).sum())
             out = env.step(actions[t])
+            done = out[2] | out[3]
         return out
 
     benchmark.group = f"hopper k={K} n={n}"
@@ -124,10 +129,14 @@ def test_oracle_env_vs_raw_rollout_vs_gymnasium(benchmark, pool_states, n):
     raw_final = raw()[:, -1, 1:1 + spec.nq + spec.nv]
     assert going.any()
     np.testing.assert_allclose(env.states[going], raw_final[going], rtol=0, atol=1e-9)
-    oracle = n * K / benchmark.stats.stats.median if not benchmark.disabled else n * K / _timed(rollouts)
+    # Rates per simulated transition on both sides (the raw call simulates all n * K; crediting the env with
+    # n * K too overstated it by the ~10 % of steps its terminated rollouts skip)
+    seconds = benchmark.stats.stats.median if not benchmark.disabled else _timed(rollouts)
+    oracle = simulated[0] / seconds
     raw_rate, gym_rate = n * K / np.median(raw_s), gym_steps / np.median(gym_s)
     benchmark.extra_info.update({
-        "threads": THREADS, "transitions": n * K, "oracle_env_steps_per_s": oracle,
+        "threads": THREADS, "transitions": n * K, "simulated_transitions": simulated[0],
+        "oracle_env_steps_per_s": oracle,
         "raw_rollout_env_steps_per_s": raw_rate, "gymnasium_loop_env_steps_per_s": gym_rate,
         "wrapper_overhead": raw_rate / oracle - 1.0, "speedup_vs_gymnasium": oracle / gym_rate,
     })

@@ -44,6 +44,9 @@ def test_online_run_resumes_bit_identically(tmp_path):
                        batch_size=32, hidden=32)
     train_online(cfg, tmp_path / "a", tmp_path / "pa")
     OnlineRun(cfg, tmp_path / "b", tmp_path / "pb").train_interval()  # "killed" after the first interval
+    # The checkpoint is really read: a run that ignored it would start at step 0 and, with the same seeds,
+    # still end bit-identical to the uninterrupted one (so the final weights alone cannot tell).
+    assert OnlineRun(cfg, tmp_path / "b", tmp_path / "pb").step == 150
     resumed = train_online(cfg, tmp_path / "b", tmp_path / "pb")
     assert resumed.step == 300
     a = load_actor_file(tmp_path / "pa" / "hopper" / "actor_0000300.pt")["actor"]

@@ -159,7 +159,10 @@ def test_inference_forward_matches_the_training_forward(fused, monkeypatch, expe
     assert m3.dtype == torch.float32 and not torch.equal(m3, mean)
     if not cpu_has_native_bf16():  # oneDNN cannot build a fused bf16 linear there: the model's own forward runs
         assert not ensemble._fused_linear_available(torch.bfloat16) and not bf16.fused
-    torch.testing.assert_close(m3, mean, rtol=0.1, atol=0.1)
+    # Relative to the outputs' own scale (an untrained model's means are ~1e-3, so an absolute 0.1 would
+    # accept zeros or members swapped): bf16's 8-bit mantissa keeps this within a few per cent.
+    scale = mean.abs().max()
+    assert (m3 - mean).abs().max() <= 0.05 * scale, ((m3 - mean).abs().max(), scale)
 
 
 def test_a_diverged_training_stops_with_an_error(episodes):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -141,7 +143,11 @@ def test_checkpoint_is_atomic_and_roundtrips(tmp_path, monkeypatch):
     save_checkpoint(path, {"a": torch.arange(3), "rng": np.random.default_rng(0).bit_generator.state})
     assert load_checkpoint(path)["a"].tolist() == [0, 1, 2]
 
-    def boom(*a, **k):
+    def boom(obj, f, *a, **k):  # a write that dies half way: some bytes reach the file it was given
+        if isinstance(f, str | Path):
+            f = open(f, "wb")  # noqa: SIM115 (a plain torch.save(obj, path) would truncate the old file)
+        f.write(b"PK\x03\x04 half a checkpoint")
+        f.flush()
         raise RuntimeError("disk full")
 
     monkeypatch.setattr(torch, "save", boom)

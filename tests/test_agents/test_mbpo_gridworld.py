@@ -4,6 +4,7 @@ reproducibility, and save-stop-resume equality."""
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 
 import gymnasium as gym
@@ -172,6 +173,9 @@ def test_same_seed_gives_identical_metrics(tmp_path):
     a = run_gridworld(spec, tmp_path / "a", resume=False)
     b = run_gridworld(spec, tmp_path / "b", resume=False)
     assert _rows(a / "metrics.csv") == _rows(b / "metrics.csv")
+    # ... and the seed is used: another seed gives another run (a run ignoring spec.seed passes the above)
+    c = run_gridworld(dataclasses.replace(spec, seed=spec.seed + 1), tmp_path / "c", resume=False)
+    assert _rows(c / "metrics.csv") != _rows(a / "metrics.csv")
 
 
 def interrupted_then_resumed(spec: GridRunSpec, out, monkeypatch, device: str = "cpu"):
