@@ -34,8 +34,10 @@ def test_evaluation_env_clips_actions_and_rejects_nan():
         env.step(np.zeros(3))  # the single env's shape, not the batch of one it steps internally
     with pytest.raises(ValueError, match=r"got \(1, 2\)"):
         env.step(np.zeros((1, 2)))
+    vec = gym.make_vec("eor/GridWorld-v0", num_envs=2)
+    vec.reset(seed=0)
     with pytest.raises(ValueError, match=r"index \(0, 1\)"):  # plain ints, not np.int64(...)
-        gym.make_vec("eor/GridWorld-v0", num_envs=2).unwrapped.step(np.array([[0.0, np.inf], [0.0, 0.0]]))
+        vec.step(np.array([[0.0, np.inf], [0.0, 0.0]]))
 
 
 def test_vector_evaluation_env_autoresets_next_step():
