@@ -290,7 +290,21 @@ def reproduce_gridworld(args) -> int:
     if args.finished and not args.archive:
         raise SystemExit("--finished goes with --archive DIR (it selects the runs to copy)")
     if args.archive:
-        runs = archive_runs(out, Path(args.archive), finished_only=args.finished)
+        names = None
+        if args.only:  # study groups or run-name patterns, as for --preset study
+            import fnmatch
+
+            from .gridworld_study import study_specs
+            from .study_runner import select
+            try:
+                picked = {s.run_name for _, s in select(study_specs(), args.only)}
+            except ValueError:
+                picked = set()
+            names = {d.name for d in out.iterdir() if d.name in picked
+                     or any(fnmatch.fnmatchcase(d.name, p) for p in args.only)}
+            if not names:
+                raise SystemExit(f"error: --only {' '.join(args.only)} matches no run under {out}/")
+        runs = archive_runs(out, Path(args.archive), finished_only=args.finished, names=names)
         print(f"archived {len(runs)} run(s) from {out}/ into {args.archive}/ ({', '.join(ARCHIVED)})")
         return 0
     if args.only:

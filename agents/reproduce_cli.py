@@ -74,8 +74,8 @@ def add_parser(subparsers, command: str) -> None:
                         "count as finished and are not trained again (default results/gridworld; 'none' "
                         "retrains them)")
     p.add_argument("--only", action="append", default=[], metavar="PATTERN",
-                   help="with --preset study or --pending: only the study runs whose group or run name matches "
-                        "this shell pattern (repeatable), e.g. --only alpha --only 'ravl_k10_*_ret50'")
+                   help="with --preset study, --pending or --archive: only the study runs whose group or run name "
+                        "matches this shell pattern (repeatable), e.g. --only alpha --only 'ravl_k10_*_ret50'")
     p.add_argument("--probe", nargs="+", metavar="RUN_DIR", default=None,
                    help="only print what each run's critic believes from the start to the goal, against the "
                         "true values (agents.gridworld_probe)")

@@ -17,19 +17,21 @@ from .gridworld import GridRunSpec
 ARCHIVED = ("spec.json", "metrics.csv", "history.pt", "policy.pt", "critics.pt")  # ~250 KB a run at width 64
 
 
-def archive_runs(src: Path, dst: Path, finished_only: bool = False) -> list[str]:
+def archive_runs(src: Path, dst: Path, finished_only: bool = False, names: set[str] | None = None) -> list[str]:
     """Copy what `--summarize`, the figures and `eor evaluate` need of every run under `src` (not the
     checkpoint, which holds the whole buffer) to `dst/<run>/`, each file written atomically; returns the
     runs copied. `results/gridworld/` in the repository is such an archive: run directories are
     git-ignored, so without it a fresh checkout would lose every measured number behind the docs' tables.
     finished_only: skip runs short of their planned epochs and runs a live worker has claimed (a study
-    worker's directory while it trains), so archiving beside running workers copies only what is done."""
+    worker's directory while it trains), so archiving beside running workers copies only what is done.
+    names: only these run directories (`--archive ... --only PATTERN`); None: all."""
     from .study_claims import claim_alive, claims_lock, is_finished
 
     copied = []
     with claims_lock(Path(dst)):  # one archiver at a time per archive (their swaps share .archive-tmp/)
         for d in sorted(p for p in Path(src).iterdir()
-                        if (p / "metrics.csv").is_file() and (p / "spec.json").is_file()):
+                        if (p / "metrics.csv").is_file() and (p / "spec.json").is_file()
+                        and (names is None or p.name in names)):
             spec = GridRunSpec.from_json(json.loads((d / "spec.json").read_text()))
             finished = is_finished(d, spec) and not ((d / "claim").exists() and claim_alive(d / "claim"))
             if finished_only and not finished:

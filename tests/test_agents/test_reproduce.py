@@ -124,6 +124,16 @@ def test_archive_keeps_what_summarize_and_evaluate_need_without_the_checkpoint(t
     assert (kept / "metrics.csv").read_bytes() == (run / "metrics.csv").read_bytes()
     assert summarize(archive) == summarize(runs)
 
+    # --only picks run directories by name pattern (or study group); a pattern matching nothing is refused
+    import shutil
+    shutil.copytree(run, runs / "other_run")
+    assert main(["reproduce", "gridworld", "--out", str(runs), "--archive", str(tmp_path / "two"),
+                 "--only", "other_*"]) == 0
+    assert sorted(p.name for p in (tmp_path / "two").iterdir() if not p.name.startswith(".")) == ["other_run"]
+    assert main(["reproduce", "gridworld", "--out", str(runs), "--archive", str(tmp_path / "two"),
+                 "--only", "nothing_*"]) == 2
+    assert "matches no run" in capsys.readouterr().err
+
 
 def _row(agent: str, score: float, q: float, err_edge: float, err_other: float, alpha: float = 1e-3) -> dict:
     a = np.array
