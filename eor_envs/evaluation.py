@@ -12,7 +12,8 @@ convention gives sub-env i that seed + i (sync MuJoCo envs: exactly the per-epis
 world's native vector env draws a whole wave from one generator. Either way a result is a deterministic
 function of (policy, seeds, episodes, num_envs), and not of less: a torch policy's batched matmuls round
 differently at another batch size, which chaotic MuJoCo episodes amplify (the shipped HalfCheetah actor:
-returns ~100 apart at num_envs 1 and 3). num_envs defaults to `episodes` and is recorded.
+returns ~100 apart at num_envs 1 and 3). num_envs defaults to `episodes` and is recorded
+(at most 1,000 separate envs, MAX_SYNC_ENVS, for envs without a native vector form).
 
 This module imports no torch: torch is loaded only to read an eor agent checkpoint.
 """
@@ -256,6 +257,11 @@ def _seeds(seeds) -> tuple[int, ...]:
     return tuple(int(s) for s in seeds)
 
 
+# Envs without a native vector form (the MuJoCo v5 tasks) become a sync vector env of separate instances: a
+# default num_envs = episodes of 100,000 would build that many simulators at once.
+MAX_SYNC_ENVS = 1000
+
+
 def make_vector_env(env_id: str, num_envs: int):
     """The vector form of an evaluation env: its native vector env if it has one, else 'sync'."""
     import gymnasium as gym
@@ -267,6 +273,10 @@ def make_vector_env(env_id: str, num_envs: int):
     except gym.error.Error as err:
         raise ValueError(f"unknown env id {env_id!r}: {err}") from err
     mode = "vector_entry_point" if spec.vector_entry_point is not None else "sync"
+    if mode == "sync" and num_envs > MAX_SYNC_ENVS:  # refused before building them, not an out-of-memory later
+        raise ValueError(f"num_envs={num_envs} would build {num_envs} separate {env_id} envs in one process (a sync "
+                         f"vector env, ~1.6 MB each for Hopper); give num_envs <= {MAX_SYNC_ENVS} (`--num-envs`): "
+                         "episodes then run in waves")
     env = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode=mode)
     if not isinstance(env.single_action_space, gym.spaces.Box):
         env.close()
@@ -367,7 +377,9 @@ def add_parser(subparsers, command: str) -> None:
     p.add_argument("--dataset", dest="dataset_id", default=None, help="dataset id (reference scores; row)")
     p.add_argument("--episodes", type=int, default=10, help="episodes per seed (default 10)")
     p.add_argument("--seeds", type=int, nargs="+", default=[0], help="evaluation seeds (default 0)")
-    p.add_argument("--num-envs", type=int, default=None, help="parallel envs (default: episodes)")
+    p.add_argument("--num-envs", type=int, default=None,
+                   help="parallel envs (default: episodes; at most 1,000 for envs without a native vector form, "
+                        "e.g. MuJoCo)")
     p.add_argument("--json", default=None, metavar="PATH", help="write the result as JSON ('-' for stdout)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_run)

@@ -59,3 +59,12 @@ def test_missing_dataset_is_a_clear_error():
 def test_dataset_and_env_must_agree(hopper_dataset):
     with pytest.raises(ValueError, match="evaluated on 'Hopper-v5', not 'Walker2d-v5'"):
         evaluate(_policy, "Walker2d-v5", hopper_dataset, episodes=1)
+
+
+def test_too_many_separate_mujoco_envs_are_refused_before_any_is_built(monkeypatch):
+    """num_envs defaults to episodes: 100,000 Hopper episodes would build 100,000 simulators at once."""
+    built = []
+    monkeypatch.setattr(gym, "make_vec", lambda *a, **k: built.append(a) or pytest.fail("built the envs"))
+    with pytest.raises(ValueError, match=r"num_envs=1001 .* num_envs <= 1000"):
+        evaluate(_policy, "Hopper-v5", episodes=1001)
+    assert not built
