@@ -5,8 +5,12 @@ Per run, at its last logged epoch (a run still short of its planned epochs is ju
 its epochs column says so):
 - learned: normalized score >= LEARNED_SCORE (50; 100 = optimal, 0 = random), the plain-words summary's test;
 - bounded: the mean Q at buffer inputs stayed within [-OVERESTIMATE_BY, 1/(1-gamma)] = [-10, 100] over the
-  whole run. True values lie in [0, 100] (0 < r <= 1), so leaving that range, above or below, is a critic
-  that no policy's values explain; 10 below 0 allows for fitting noise around values of ~0;
+  whole run, and the mean estimate at the buffer's edge-of-reach next states stayed <= 100 (diagnostic epochs;
+  the ~1 % of inputs where the paper says the blow-up starts, which the overall mean could hide; not the
+  lower end: a critic may err low at edge states it never trains on, 6 archived runs dip below -10 there).
+  True values lie in [0, 100] (0 < r <= 1), so leaving that range, above or below, is a critic that no
+  policy's values explain; 10 below 0 allows for fitting noise around values of ~0. (On the 305 runs
+  archived on 2026-12-19 the edge check changed no verdict: none stayed under 100 overall but not at the edge.)
 - overestimating: at the last epoch the estimate exceeds the true value of the current policy by more than
   OVERESTIMATE_BY at the buffer's next states (those that are not edge-of-reach; edge-of-reach ones when
   there are no others): an edge-seeking critic at 70 where every true value is 0 is counted though it
@@ -57,11 +61,22 @@ def run_verdict(metrics: dict[str, np.ndarray]) -> dict[str, bool | float]:
     if np.isnan(err):
         err = _last(metrics, "q_err_edge")
     learned = bool(score >= LEARNED_SCORE)
-    bounded = bool(q.max() <= BOUND + 1e-9 and q.min() >= -OVERESTIMATE_BY)
+    edge = _edge_estimates(metrics)  # the upper bound only: low estimates there are the unvisited edge's
+    bounded = bool(max(q.max(), edge.max(initial=-np.inf)) <= BOUND + 1e-9 and q.min() >= -OVERESTIMATE_BY)
     over = bool(overestimates(err, _last(metrics, "alpha"), _last(metrics, "entropy"), gamma=GAMMA))
     return {"learned": learned, "bounded": bounded, "overestimating": over,
             "both": learned and bounded and not over, "score": score, "q_max": float(q.max()),
-            "q_min": float(q.min()), "q_err": err, "epoch": int(_last(metrics, "epoch"))}
+            "q_min": float(q.min()), "q_edge_max": float(edge.max()) if len(edge) else float("nan"),
+            "q_err": err, "epoch": int(_last(metrics, "epoch"))}
+
+
+def _edge_estimates(metrics: dict[str, np.ndarray]) -> np.ndarray:
+    """The critic's mean estimate at the buffer's edge-of-reach next states, per diagnostic epoch: the true
+    value there plus the measured error (NaN where none were in the buffer)."""
+    if "q_true_edge" not in metrics or "q_err_edge" not in metrics:
+        return np.zeros(0)
+    est = metrics["q_true_edge"] + metrics["q_err_edge"]
+    return est[np.isfinite(est)]
 
 
 def verdict_rows(runs: list[dict]) -> list[dict]:
@@ -106,7 +121,8 @@ def verdict_table(root: Path) -> str:
     head = ["setting", "seeds", "epochs", "learned", "bounded", "overestimating", "both", "per_seed"]
     names = {"per_seed": "per seed: score, mean Q min..max", "both": "learned, bounded, not overestimating"}
     md = (f"Counts are seeds. learned: score >= {LEARNED_SCORE:.0f}; bounded: mean Q within "
-          f"[{-OVERESTIMATE_BY:.0f}, {BOUND:.0f}] throughout; overestimating: estimate - true value > "
+          f"[{-OVERESTIMATE_BY:.0f}, {BOUND:.0f}] throughout, at edge-of-reach next states <= {BOUND:.0f} too; "
+          f"overestimating: estimate - true value > "
           f"{OVERESTIMATE_BY:.0f} + the soft critic's entropy bonus at the buffer's next states at the end "
           f"(agents/study_verdicts.py).\n\n")
     md += "| " + " | ".join(names.get(h, h) for h in head) + " |\n|" + "---|" * len(head) + "\n"

@@ -198,6 +198,20 @@ def test_verdicts_count_seeds_that_learn_stay_bounded_overestimate_and_do_both(t
     assert [c.strip() for c in plateau.strip("|").split("|")][3:7] == ["0/1", "1/1", "0/1", "0/1"]
 
 
+def test_bounded_also_holds_at_the_edge_of_reach_states():
+    """A blow-up confined to the ~1 % of edge-of-reach inputs is not hidden by a moderate overall mean Q."""
+    from agents.study_verdicts import run_verdict
+
+    a = np.array
+    base = {"q_mean": a([40.0, 60.0]), "score": a([0.0, 0.0]), "q_err_other": a([1.0, 1.0]),
+            "alpha": a([1e-3, 1e-3]), "entropy": a([1.36, 1.36]), "epoch": a([1.0, 2.0])}
+    calm = {**base, "q_true_edge": a([np.nan, 30.0]), "q_err_edge": a([np.nan, 5.0])}
+    hot = {**base, "q_true_edge": a([np.nan, 30.0]), "q_err_edge": a([np.nan, 250.0])}
+    assert run_verdict(calm)["bounded"] and run_verdict(calm)["q_edge_max"] == 35.0
+    assert not run_verdict(hot)["bounded"] and run_verdict(hot)["q_edge_max"] == 280.0
+    assert run_verdict(base)["bounded"]  # runs without the edge columns: judged on the mean alone
+
+
 def test_verdicts_name_a_directory_without_runs(tmp_path, capsys):
     from agents.study_verdicts import verdict_table
 
