@@ -84,9 +84,8 @@ class GridWorldVectorEnv(VectorEnv):
     vector env of single envs seeds env i with seed + i: the two modes draw different starts).
 
     ## Episode End
-    Never terminates; truncated after H = 30 steps (by the env itself, so the spec's `max_episode_steps`
-    is None and `gym.make` adds no TimeLimit: the horizon is an argument). Vector autoreset: Gymnasium's
-    NEXT_STEP mode.
+    Never terminates; truncated after H = 30 steps by the env itself (the spec's `max_episode_steps` is
+    None, so `gym.make` adds no TimeLimit: the horizon is an argument). Vector autoreset: Gymnasium's NEXT_STEP mode.
 
     ## Arguments
     `num_envs`, `goal` (default (4, 8)), `horizon` (default 30), `render_mode` (`"rgb_array"`: one frame per env).
@@ -153,7 +152,7 @@ class GridWorldEnv(gym.Env):
         " Vector autoreset: Gymnasium's NEXT_STEP mode.",
         " A step after the end raises `ResetNeeded`: call `reset()`.").replace(
         "; one generator for all envs (a `sync`\n    vector env of single envs seeds env i with seed + i: the "
-        "two modes draw different starts)", "").replace("`num_envs`, ", "").replace(": env 0", "")
+        "two modes draw different starts)", "").replace("`num_envs`, ", "").replace(": one frame per env", "")
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 

@@ -211,3 +211,13 @@ def test_reach_tests_agree_on_box_boundaries_for_inexact_parameters():
     for k in (1, 2, 3, 5, 10):
         np.testing.assert_array_equal(core.edge_of_reach(pts, k, p),
                                       core.reachable_at(pts, k, p) & ~core.reachable_at(pts, k - 1, p))
+
+
+def test_the_single_env_docstring_is_the_vector_one_rewritten_for_one_env():
+    """GridWorldEnv's docstring is derived by text replacement: an edit of the vector one must keep it right."""
+    from eor_envs.gridworld.env import GridWorldEnv, GridWorldVectorEnv
+
+    single, vector = GridWorldEnv.__doc__, GridWorldVectorEnv.__doc__
+    assert "NEXT_STEP" in vector and "frame per env" in vector and "num_envs" in vector
+    assert "ResetNeeded" in single
+    assert not any(word in single for word in ("NEXT_STEP", "frame per env", "num_envs", "seed + i"))
