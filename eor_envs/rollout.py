@@ -114,6 +114,18 @@ def batch_of_one(value, shape: tuple, what: str = "action") -> np.ndarray:
     return value[None]
 
 
+def inner_np_random(attr: str) -> property:
+    """`np_random` for a single-env shell over a vector env of one (`self.<attr>`): the generator the
+    episodes draw from is the inner env's, so getting or setting the shell's must reach it."""
+    def get(self) -> np.random.Generator:
+        return getattr(self, attr).np_random
+
+    def put(self, value: np.random.Generator) -> None:
+        getattr(self, attr).np_random = value
+
+    return property(get, put, doc="The generator the episodes draw from: the inner vector env's.")
+
+
 def _check_starts(dynamics: BatchedDynamics, starts: StartStates) -> None:
     """Refuse a sampler whose states the dynamics cannot take (checked on one draw of a private RNG: the
     env's own stream is untouched), instead of failing obscurely at the first step."""
@@ -261,14 +273,7 @@ class SingleRolloutEnv(gym.Env):
         obs, rew, term, trunc, info = self.vector_env.step(batch_of_one(action, self.action_space.shape))
         return obs[0], float(rew[0]), bool(term[0]), bool(trunc[0]), _unbatch(info)
 
-    @property
-    def np_random(self) -> np.random.Generator:
-        """The generator the episodes draw from: the vector env's (this shell draws nothing itself)."""
-        return self.vector_env.np_random
-
-    @np_random.setter
-    def np_random(self, value: np.random.Generator) -> None:
-        self.vector_env.np_random = value
+    np_random = inner_np_random("vector_env")
 
     def close(self):
         self.vector_env.close()  # e.g. the MuJoCo oracle's thread pool

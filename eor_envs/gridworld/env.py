@@ -8,7 +8,15 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ..rollout import BoxStarts, SingleRolloutEnv, StartStates, TruncatedRolloutVectorEnv, batch_of_one, check_seed
+from ..rollout import (
+    BoxStarts,
+    SingleRolloutEnv,
+    StartStates,
+    TruncatedRolloutVectorEnv,
+    batch_of_one,
+    check_seed,
+    inner_np_random,
+)
 from . import core
 from .core import DEFAULT_PARAMS, GridWorldParams
 
@@ -180,14 +188,7 @@ class GridWorldEnv(gym.Env):
         self._ended = bool(term[0] or trunc[0])
         return obs[0], float(rew[0]), bool(term[0]), bool(trunc[0]), info
 
-    @property
-    def np_random(self) -> np.random.Generator:
-        """The generator the episodes draw from: the core's (this shell draws nothing itself)."""
-        return self._vec.np_random
-
-    @np_random.setter
-    def np_random(self, value: np.random.Generator) -> None:
-        self._vec.np_random = value
+    np_random = inner_np_random("_vec")  # the generator the episodes draw from: the core's
 
     def render(self):
         frames = self._vec.render()
