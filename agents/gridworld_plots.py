@@ -54,8 +54,10 @@ def figure2(groups: dict[str, list[dict]], out: Path, k: int, params: GridWorldP
     """groups: agent label -> list of runs (dict with metrics, history, agent key)."""
     n = len(groups)
     fig = plt.figure(figsize=(4 * (n + 1), 8))
+    # 2(n+1) columns: top panels span 2, bottom panels n+1, so tight_layout sees commensurate grids.
+    grid = fig.add_gridspec(2, 2 * (n + 1))
     lim = 16
-    ax = fig.add_subplot(2, n + 1, 1)
+    ax = fig.add_subplot(grid[0, 0:2])
     xs = np.linspace(-lim, lim, 200)
     gx, gy = np.meshgrid(xs, xs)
     ax.imshow(reward(np.stack([gx, gy], -1), params), origin="lower", extent=(-lim, lim, -lim, lim), cmap="viridis")
@@ -63,7 +65,7 @@ def figure2(groups: dict[str, list[dict]], out: Path, k: int, params: GridWorldP
     ax.set_title(f"(a) reward, reach boxes (k={k})")
     ax.legend(fontsize=7, loc="lower left")
     for i, (label, runs) in enumerate(groups.items()):
-        ax = fig.add_subplot(2, n + 1, i + 2)
+        ax = fig.add_subplot(grid[0, 2 * (i + 1):2 * (i + 2)])
         pol = runs[0]["history"]["final_policy"]
         p, a = pol["points"], pol["actions"]
         ax.quiver(p[:, 0], p[:, 1], a[:, 0], a[:, 1], color=COLORS.get(runs[0]["agent"], "k"), angles="xy")
@@ -72,8 +74,8 @@ def figure2(groups: dict[str, list[dict]], out: Path, k: int, params: GridWorldP
         ax.set_xlim(-lim, lim)
         ax.set_ylim(-lim, lim)
         ax.set_title(f"({chr(98 + i)}) {label}\nfinal policy (seed {runs[0]['seed']})", fontsize=9)
-    ax_r = fig.add_subplot(2, 2, 3)
-    ax_q = fig.add_subplot(2, 2, 4)
+    ax_r = fig.add_subplot(grid[1, :n + 1])
+    ax_q = fig.add_subplot(grid[1, n + 1:])
     for label, runs in groups.items():
         c = COLORS.get(runs[0]["agent"], None)
         for j, r in enumerate(runs):
