@@ -9,7 +9,6 @@ Environments: k = 10 is the paper's `eor/GridWorldRollout-v0`; k = 5 is the name
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -18,7 +17,7 @@ import gymnasium as gym
 import numpy as np
 
 import eor_envs  # noqa: F401  (registers the ids)
-from eor_envs.atomic import atomic_write_json
+from eor_envs.atomic import atomic_write_json, read_json
 from eor_envs.gridworld.core import GridWorldParams
 
 from .common.checkpoint import remove_outputs, save_checkpoint
@@ -206,7 +205,7 @@ def run_gridworld(spec: GridRunSpec, out_dir: str | Path, device: str = "cpu", r
 def _computed_with(path: Path) -> list[dict]:
     """The (device, threads) pairs an earlier start recorded in spec.json (older files: their one pair)."""
     try:
-        old = json.loads(path.read_text())
+        old = read_json(path)
     except (OSError, ValueError):
         return []
     if "computed_with" in old:

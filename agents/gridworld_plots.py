@@ -14,7 +14,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from eor_envs.atomic import atomic_path  # noqa: E402
+from eor_envs.atomic import atomic_path, read_json  # noqa: E402
 from eor_envs.gridworld.core import GridWorldParams, reach_box, reward  # noqa: E402
 
 from .common.checkpoint import load_checkpoint  # noqa: E402
@@ -31,15 +31,25 @@ def save_figure(fig, out: str | Path, dpi: int = 110) -> Path:
     return Path(out)
 
 
-def read_metrics(run_dir: Path) -> dict[str, np.ndarray]:
-    with open(run_dir / "metrics.csv", newline="") as f:
+def read_metrics(run_dir: Path, required: tuple[str, ...] = ("epoch",)) -> dict[str, np.ndarray]:
+    """metrics.csv's numeric columns (a column with any text in it is left out); a file without rows, with a
+    short row or without a `required` column raises ValueError naming the file."""
+    path = Path(run_dir) / "metrics.csv"
+    with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
+    if not rows:
+        raise ValueError(f"{path} holds no rows")
+    if any(None in r or None in r.values() for r in rows):
+        raise ValueError(f"{path} has rows whose number of fields differs from its header (a damaged file)")
     out = {}
     for k in rows[0]:
         try:
             out[k] = np.array([float(r[k]) if r[k] != "" else np.nan for r in rows])
         except ValueError:
             continue
+    missing = [k for k in required if k not in out]
+    if missing:
+        raise ValueError(f"{path} lacks the numeric column(s) {', '.join(missing)}")
     return out
 
 
@@ -138,11 +148,13 @@ def figure4(groups: dict[str, list[dict]], out: Path, k: int, params: GridWorldP
 
 
 def load_runs(run_dirs: list[Path]) -> list[dict]:
-    import json
     runs = []
     for d in run_dirs:
-        spec = json.loads((d / "spec.json").read_text())
+        spec = read_json(d / "spec.json")
+        missing = [k for k in ("agent", "label", "seed") if not isinstance(spec, dict) or k not in spec]
+        if missing:
+            raise ValueError(f"{d / 'spec.json'} is not a grid-world run's spec (no {', '.join(missing)})")
         runs.append({"dir": d, "agent": spec["agent"], "label": spec["label"], "seed": spec["seed"], "spec": spec,
-                     "metrics": read_metrics(d),
+                     "metrics": read_metrics(d, ("epoch", "return_mean", "q_mean")),
                      "history": load_checkpoint(d / "history.pt") if (d / "history.pt").is_file() else None})
     return runs

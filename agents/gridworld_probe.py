@@ -16,12 +16,12 @@ archived under results/gridworld), the final networks a finished run writes (`cr
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from eor_envs.atomic import read_json
 from eor_envs.gridworld.core import GridWorldParams
 from eor_envs.gridworld.values import policy_q_value
 
@@ -51,7 +51,7 @@ def load_run_agent(run_dir: str | Path) -> tuple[SAC, dict, int]:
             agent = SAC.from_networks_file(state)
         except ValueError as e:
             raise ValueError(f"{run_dir / 'critics.pt'}: {e}") from None
-        return agent, json.loads(spec_path.read_text()), int(state["meta"]["epoch"])
+        return agent, read_json(spec_path), int(state["meta"]["epoch"])
     if not (run_dir / "checkpoint.pt").is_file():
         raise FileNotFoundError(f"{run_dir} has no checkpoint.pt or critics.pt, which hold the critics --probe reads "
                                 f"(runs archived before 2026-12-17 keep only their policy): probe the run's "
@@ -62,7 +62,7 @@ def load_run_agent(run_dir: str | Path) -> tuple[SAC, dict, int]:
     sac_state = state["mbpo"]["agent"]
     agent = SAC(SACConfig(**{**sac_state["config"], "device": "cpu"}), seed=0)
     agent.load_state_dict(sac_state)
-    return agent, json.loads(spec_path.read_text()), int(state["mbpo"]["epoch"])
+    return agent, read_json(spec_path), int(state["mbpo"]["epoch"])
 
 
 def probe(agent: SAC, params: GridWorldParams, fractions=FRACTIONS) -> dict[str, np.ndarray]:

@@ -25,13 +25,14 @@ from its checkpoint; a finished run is extended by asking for more epochs.
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import numpy as np
+
+from eor_envs.atomic import read_json
 
 ALGOS = ("ravl", "mopo", "mbpo", "oracle", "edac", "sac-n", "bc")
 MODEL_BASED = ("ravl", "mopo", "mbpo", "oracle")
@@ -186,7 +187,7 @@ def _check_resumable(run_dir: Path, spec: OfflineSpec) -> None:
     if not (run_dir / "checkpoint.pt").is_file():
         return
     try:
-        old = json.loads(path.read_text())
+        old = read_json(path)
     except (OSError, ValueError) as err:
         raise ValueError(f"{run_dir} has a checkpoint but no readable spec.json ({err}): what it trained is "
                          "unknown; use another --out or --no-resume") from None
@@ -245,7 +246,7 @@ def train_offline(spec: OfflineSpec, out_dir: str | Path = "runs/offline", devic
         remove_outputs(run_dir, "policy.pt")  # a finished run's (MBPO drops the checkpoint and metrics)
     model_sha = _model_sha256(env)
     if resume and (run_dir / "checkpoint.pt").is_file():
-        old_sha = json.loads((run_dir / "spec.json").read_text()).get("model_sha256")
+        old_sha = read_json(run_dir / "spec.json").get("model_sha256")
         if old_sha is not None and old_sha != model_sha:  # e.g. the shipped model retrained in place
             raise ValueError(f"{run_dir} was trained in another learned model (sha256 {old_sha[:12]}..., now "
                              f"{(model_sha or 'none')[:12]}...); use another --out or --no-resume")

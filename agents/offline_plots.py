@@ -14,7 +14,6 @@ needs the true simulator, which is why (b)-(d) are sparse.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import matplotlib
@@ -22,6 +21,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+
+from eor_envs.atomic import read_json
 
 from .gridworld_plots import read_metrics, save_figure  # noqa: E402
 
@@ -32,7 +33,7 @@ COLORS = {"oracle": ["goldenrod", "saddlebrown", "orange"], "mopo": ["tab:red", 
 
 
 def _label(run_dir: Path) -> tuple[str, str]:
-    spec = json.loads((run_dir / "spec.json").read_text())
+    spec = read_json(run_dir / "spec.json")
     hp = spec.get("hyperparameters", {})
     bits = [f"N={hp['num_critics']}" if hp.get("num_critics") else "",
             f"eta={hp['eta']:g}" if hp.get("eta") else "",
@@ -47,7 +48,7 @@ def plot_runs(run_dirs: list[str | Path], out: str | Path) -> Path:
     for d in map(Path, run_dirs):
         if not (d / "metrics.csv").is_file() or not (d / "spec.json").is_file():
             raise FileNotFoundError(f"{d} is not an `eor train` run directory (no metrics.csv/spec.json)")
-        runs.append((*_label(d), read_metrics(d)))
+        runs.append((*_label(d), read_metrics(d, ("epoch", "score"))))
     buffer_probed = any("q_err_edge" in m and np.isfinite(m["q_err_edge"]).any() for *_, m in runs)
     fig, axes = plt.subplots(1, 4 if buffer_probed else 3, figsize=(21 if buffer_probed else 16, 4.5))
     ax_s, ax_q, ax_e = axes[:3]

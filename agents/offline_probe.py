@@ -24,11 +24,12 @@ no v5 reward or termination depends). Its columns are the grid world's (`q_err_e
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 import torch
+
+from eor_envs.atomic import read_json
 
 GAMMA = 0.99
 
@@ -184,7 +185,7 @@ def probe_run(run_dir: str | Path, starts: int = 1000, horizon: int = 500, seed:
     from agents.sac import SAC, SACConfig
 
     run_dir = Path(run_dir)
-    spec = json.loads((run_dir / "spec.json").read_text())
+    spec = read_json(run_dir / "spec.json")
     if spec.get("algo") == "bc":
         raise ValueError(f"{run_dir} is a BC run: it has no critic to probe")
     state = load_checkpoint(run_dir / "checkpoint.pt")["mbpo"]

@@ -4,13 +4,12 @@ checkpoint, which holds the whole buffer), copied one whole run directory at a t
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import shutil
 import tempfile
 from pathlib import Path
 
-from eor_envs.atomic import atomic_write_bytes
+from eor_envs.atomic import atomic_write_bytes, read_json
 
 from .gridworld import GridRunSpec
 
@@ -27,21 +26,46 @@ def archive_runs(src: Path, dst: Path, finished_only: bool = False, names: set[s
     names: only these run directories (`--archive ... --only PATTERN`); None: all."""
     from .study_claims import claim_alive, claims_lock, is_finished
 
-    copied = []
-    with claims_lock(Path(dst)):  # one archiver at a time per archive (their swaps share .archive-tmp/)
-        for d in sorted(p for p in Path(src).iterdir()
+    src, dst = Path(src), Path(dst)
+    if dst.resolve() == src.resolve():
+        raise ValueError(f"the archive {dst} is the run directory {src} itself: archiving there would replace "
+                         "each run by its copy without checkpoint.pt; give another --archive directory")
+    chosen = []
+    with claims_lock(dst):  # one archiver at a time per archive (their swaps share .archive-tmp/)
+        for d in sorted(p for p in src.iterdir()
                         if (p / "metrics.csv").is_file() and (p / "spec.json").is_file()
                         and (names is None or p.name in names)):
-            spec = GridRunSpec.from_json(json.loads((d / "spec.json").read_text()))
+            spec = GridRunSpec.from_json(read_json(d / "spec.json"))
             finished = is_finished(d, spec) and not ((d / "claim").exists() and claim_alive(d / "claim"))
             if finished_only and not finished:
                 continue
-            if not finished and _finished_copy(Path(dst) / d.name):
+            if not finished and _finished_copy(dst / d.name):
                 continue  # never replace a finished copy by a run that has started over or is still training
-            _replace_dir(Path(dst) / d.name,
-                         {name: (d / name).read_bytes() for name in ARCHIVED if (d / name).is_file()})
-            copied.append(d.name)
-    return copied
+            files = {name: (d / name).read_bytes() for name in ARCHIVED if (d / name).is_file()}
+            check_loadable(d, files)
+            chosen.append((d.name, files))
+        for name, files in chosen:  # only once every run passed: a damaged one stops the archive before a copy
+            _replace_dir(dst / name, files)
+    return [name for name, _ in chosen]
+
+
+def check_loadable(run_dir: Path, files: dict[str, bytes]) -> None:
+    """Raise ValueError naming the file if any of a run's files (name -> bytes) cannot be read back: an archived
+    run counts as finished (`--finished-in`), so a damaged copy would never be trained again."""
+    import io
+
+    import torch
+
+    from .gridworld_plots import read_metrics
+
+    read_metrics(run_dir, ("epoch", "return_mean", "q_mean"))
+    for name, data in files.items():
+        if name.endswith(".pt"):
+            try:
+                torch.load(io.BytesIO(data), map_location="cpu", weights_only=False)
+            except Exception as err:  # noqa: BLE001 (any failure to unpickle means a damaged file)
+                raise ValueError(f"{run_dir / name} is damaged and cannot be loaded ({type(err).__name__}); "
+                                 "rerun that run with --no-resume, or leave it out with --only") from err
 
 
 def _finished_copy(run_dir: Path) -> bool:
@@ -50,7 +74,7 @@ def _finished_copy(run_dir: Path) -> bool:
     from .study_claims import is_finished
 
     try:
-        return is_finished(run_dir, GridRunSpec.from_json(json.loads((run_dir / "spec.json").read_text())))
+        return is_finished(run_dir, GridRunSpec.from_json(read_json(run_dir / "spec.json")))
     except (OSError, ValueError, TypeError):
         return False
 

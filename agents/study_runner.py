@@ -6,10 +6,11 @@ from __future__ import annotations
 
 import csv
 import fnmatch
-import json
 import statistics
 from collections.abc import Sequence
 from pathlib import Path
+
+from eor_envs.atomic import read_json
 
 from .gridworld import GridRunSpec, run_gridworld
 from .gridworld_study import study_specs
@@ -91,7 +92,7 @@ def epoch_seconds(archive: Path) -> dict[tuple, float]:
     per_key: dict[tuple, list[float]] = {}
     for d in sorted(archive.iterdir()) if archive.is_dir() else ():
         try:
-            spec = GridRunSpec.from_json(json.loads((d / "spec.json").read_text()))
+            spec = GridRunSpec.from_json(read_json(d / "spec.json"))
             with open(d / "metrics.csv", newline="") as f:
                 wall = [float(r["wall_s"]) for r in csv.DictReader(f)]
         except (OSError, KeyError, ValueError, TypeError):

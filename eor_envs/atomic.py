@@ -51,6 +51,18 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
     return atomic_write_bytes(path, text.encode("utf-8"))
 
 
+def read_json(path: str | os.PathLike, **load_kwargs):
+    """json.loads of the file at `path`; a file that is not valid JSON raises ValueError naming the file (a bare
+    JSONDecodeError names only a line and column, useless among hundreds of run directories)."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_text(encoding="utf-8"), **load_kwargs)
+    except UnicodeDecodeError as err:
+        raise ValueError(f"{path} is not valid JSON (not UTF-8 text: {err.reason})") from err
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{path} is not valid JSON ({err})") from err
+
+
 def atomic_write_json(path: str | os.PathLike, obj, **dump_kwargs) -> Path:
     dump_kwargs.setdefault("indent", 2)
     return atomic_write_text(path, json.dumps(obj, **dump_kwargs) + "\n")

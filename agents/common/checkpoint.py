@@ -4,6 +4,8 @@ renamed over the target, so a run killed mid-write never leaves a truncated chec
 from __future__ import annotations
 
 import os
+import pickle
+import zipfile
 from pathlib import Path
 
 import torch
@@ -29,4 +31,9 @@ def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = 
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no checkpoint at {path}")
-    return torch.load(path, map_location=map_location, weights_only=False)
+    try:
+        return torch.load(path, map_location=map_location, weights_only=False)
+    except (RuntimeError, EOFError, pickle.UnpicklingError, zipfile.BadZipFile) as err:  # truncated or not torch's
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        hint = "; rerun with --no-resume to start the run over" if path.name == "checkpoint.pt" else ""
+        raise ValueError(f"{path} is damaged and cannot be loaded ({first}){hint}") from err

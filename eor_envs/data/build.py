@@ -36,7 +36,7 @@ from .manifest import (
 )
 from .policies import ActorPolicy, GridNoisyOptimalPolicy, UniformRandomPolicy
 from .recipes import Recipe, Source, get_recipe, policy_path
-from .reference import reference_scores
+from .reference import reference_episodes, reference_scores
 from .transitions import MAIN_FILE, episodes_to_transitions, write_cache
 
 TMP_PREFIX = ".build-"
@@ -144,7 +144,8 @@ def write_minari(recipe: Recipe, episodes: list[Episode], tmp_root: Path, refere
         minari.create_dataset_from_buffers(
             recipe.dataset_id, buffers, env=env.spec, eval_env=env.spec, algorithm_name=recipe.algorithm_name,
             author=AUTHOR, author_email=EMAIL, code_permalink=CODE_PERMALINK,
-            ref_min_score=ref_min, ref_max_score=ref_max, num_episodes_average_score=100,
+            ref_min_score=ref_min, ref_max_score=ref_max,
+            num_episodes_average_score=reference_episodes(recipe.dataset_id),
             description=recipe.description, requirements=REQUIREMENTS)
     env.close()
     return obs_dtype, act_dtype

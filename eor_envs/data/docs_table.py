@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from ..atomic import read_json
 from .ids import DATASET_IDS, MUJOCO_TASKS, parse_dataset_id
 from .manifest import load_manifest
 from .reference import policies_dir
@@ -39,7 +40,6 @@ def markdown_table() -> str:
 
 def policy_table() -> str:
     """Deterministic evaluation return of every shipped SAC checkpoint (from selection.json)."""
-    import json
 
     lines = ["| task | env steps | return (mean +- s.e.) | role |", "|---|---:|---:|---|"]
     for task in MUJOCO_TASKS:
@@ -47,7 +47,7 @@ def policy_table() -> str:
         if not path.is_file():
             lines.append(f"| {task} | not selected yet | | |")
             continue
-        sel = json.loads(path.read_text())
+        sel = read_json(path)
         for c in sel["checkpoints"]:
             role = ("expert" if c["step"] == sel["expert"]["step"] else
                     "medium" if c["step"] == sel["medium"]["step"] else

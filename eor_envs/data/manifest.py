@@ -22,11 +22,10 @@ from __future__ import annotations
 
 import functools
 import hashlib
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..atomic import atomic_write_json
+from ..atomic import atomic_write_json, read_json
 from ..fingerprint import CONTENT_RTOL, Fingerprint, compare_fingerprints
 from .ids import dataset_path, parse_dataset_id, recipes_dir
 
@@ -130,7 +129,7 @@ def load_manifest() -> dict:
     path = manifest_path()
     if not path.is_file():
         return {"datasets": {}}
-    return json.loads(path.read_text())
+    return read_json(path)
 
 
 def record_entry(dataset_id: str, entry: dict) -> None:
@@ -170,7 +169,7 @@ def read_build_record(path: Path) -> dict | None:
     if not record.is_file():
         return None
     try:
-        data = json.loads(record.read_text())
+        data = read_json(record)
     except ValueError as err:
         raise ValueError(f"{record} is unreadable: {err}") from None
     if not isinstance(data, dict):

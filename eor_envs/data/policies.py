@@ -51,7 +51,11 @@ def load_actor_file(path: str | Path) -> dict:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no policy file at {path}; was it shipped under datasets/policies/?")
-    doc = torch.load(path, map_location="cpu", weights_only=True)
+    try:
+        doc = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # noqa: BLE001 (truncated, not torch's, or pickled objects beyond plain tensors)
+        raise ValueError(f"{path} is not a readable {ACTOR_FORMAT} policy file (truncated, not a torch file, or "
+                         f"holding more than plain tensors: {type(err).__name__})") from err
     if not isinstance(doc, dict) or doc.get("format") != ACTOR_FORMAT:
         raise ValueError(f"{path} is not an {ACTOR_FORMAT} policy file")
     return doc
@@ -66,7 +70,9 @@ class ActorPolicy:
         from agents.common import TanhGaussianActor
 
         doc = load_actor_file(path)
-        self.path, self.stochastic, self.step = Path(path), bool(stochastic), int(doc["step"])
+        # `step`: the training step of a shipped checkpoint; `eor train`'s policy.pt has none
+        self.path, self.stochastic = Path(path), bool(stochastic)
+        self.step = int(doc["step"]) if doc.get("step") is not None else None
         self.obs_dim, self.act_dim = int(doc["obs_dim"]), int(doc["act_dim"])
         self.actor = TanhGaussianActor(self.obs_dim, self.act_dim, int(doc["hidden"]), int(doc["layers"]),
                                        float(doc["max_action"]))

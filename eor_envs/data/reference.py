@@ -13,14 +13,14 @@ the same reference scores. The grid world's reference scores are the exact-dynam
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
-from ..atomic import atomic_write_json
+from ..atomic import atomic_write_json, read_json
 from ..gridworld import OPTIMAL_RETURN, RANDOM_RETURN
+from ..gridworld.values import REFERENCE_EPISODES as GRID_REFERENCE_EPISODES
 from .collect import collect_episodes
 from .ids import MUJOCO_TASKS, parse_dataset_id, recipes_dir
 from .policies import ActorPolicy, UniformRandomPolicy
@@ -47,7 +47,7 @@ def select_policies(task: str, checkpoint_episodes: int = CHECKPOINT_EPISODES,
     if task not in MUJOCO_TASKS:
         raise ValueError(f"unknown task {task!r}; expected one of {sorted(MUJOCO_TASKS)}")
     gym_id, pdir = MUJOCO_TASKS[task], policies_dir(task)
-    index = json.loads((pdir / "index.json").read_text())
+    index = read_json(pdir / "index.json")
     ckpts = sorted(index["checkpoints"], key=lambda c: c["step"])
     if len(ckpts) < 2:
         raise ValueError(f"{pdir} has {len(ckpts)} checkpoints; need at least 2 to choose medium and expert")
@@ -87,7 +87,7 @@ def load_selection(task: str) -> dict:
     if not path.is_file():
         raise FileNotFoundError(f"{path} is missing: train the behaviour policies (python -m agents.online) "
                                 f"and run `eor datasets select-policies {task}`")
-    return json.loads(path.read_text())
+    return read_json(path)
 
 
 def reference_scores(dataset_id: str) -> tuple[float, float]:
@@ -97,3 +97,12 @@ def reference_scores(dataset_id: str) -> tuple[float, float]:
         return RANDOM_RETURN, OPTIMAL_RETURN
     sel = load_selection(env_name)
     return float(sel["ref_min_score"]), float(sel["ref_max_score"])
+
+
+def reference_episodes(dataset_id: str) -> int:
+    """How many episodes each of `dataset_id`'s reference scores averages (Minari's
+    `num_episodes_average_score`): 1e6 for the grid world's constants, else the selection's count."""
+    env_name, _ = parse_dataset_id(dataset_id)
+    if env_name == "gridworld":
+        return GRID_REFERENCE_EPISODES
+    return int(load_selection(env_name)["reference_episodes"])

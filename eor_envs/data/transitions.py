@@ -9,6 +9,7 @@ and rewritten, so it can never serve stale or tampered data.
 
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -79,7 +80,7 @@ def _read_cache(path: Path, source_sha256: str) -> dict[str, np.ndarray] | None:
             if str(z["__source_sha256__"]) != source_sha256:
                 return None
             return {k: z[k] for k in z.files if k != "__source_sha256__"}
-    except (OSError, ValueError, KeyError):  # a damaged cache is just rebuilt
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):  # a damaged cache is just rebuilt
         return None
 
 

@@ -77,7 +77,10 @@ def undiscounted_return(policy: Policy, starts: np.ndarray, params: GridWorldPar
     return total
 
 
-def estimate_reference_returns(num: int = 1_000_000, seed: int = 0,
+REFERENCE_EPISODES = 1_000_000  # episodes behind OPTIMAL_RETURN and RANDOM_RETURN
+
+
+def estimate_reference_returns(num: int = REFERENCE_EPISODES, seed: int = 0,
                                params: GridWorldParams = DEFAULT_PARAMS) -> dict[str, tuple[float, float]]:
     """(mean, standard error) of the H-step return from mu0 for the optimal and uniform-random policies.
 

@@ -67,6 +67,9 @@ def make_submission(results: list[dict], algorithm: str, track: str, code_versio
     if first["reference_scores"] is None or any(r.get("normalized_scores") is None for r in results):
         raise SubmissionError("normalized_scores", "the evaluation has no normalized scores; evaluate MuJoCo "
                               "policies with --dataset so that the reference scores are known")
+    ref = first["reference_scores"]  # `eor evaluate --json` writes [min, max]
+    if not (isinstance(ref, list) and len(ref) == 2 and all(type(x) in (int, float) for x in ref)):
+        raise SubmissionError("reference_scores", f"must be a list [min, max] of two numbers, got {ref!r}")
     if dataset_id is not None and first["dataset_id"] not in (None, dataset_id):
         raise SubmissionError("dataset_id", f"the results were evaluated for {first['dataset_id']!r}, "
                               f"not {dataset_id!r}")
@@ -146,9 +149,27 @@ def _submit(args) -> int:
     if path.exists() and not args.replace:
         return _error("submit", f"{path} exists (one submission per track, dataset and algorithm); "
                                 "pass --replace to overwrite it")
+    if conflict := _spelling_conflict(path, sub):
+        return _error("submit", f"{conflict}; use that spelling with --algorithm")
     atomic_write_json(path, sub, allow_nan=False)
     print(f"wrote {path}; now run `eor leaderboard build`")
     return 0
+
+
+def _spelling_conflict(path: Path, sub: dict) -> str | None:
+    """The message if the submissions beside `path` spell `sub`'s algorithm otherwise: the build would refuse the
+    directory after this write. A file there that does not load is left for `eor leaderboard validate` to name."""
+    if not path.parent.is_dir():
+        return None
+    pairs = []
+    for other in submission_paths(path.parent):
+        if other != path:
+            try:
+                pairs.append((other, load_submission_file(other, strict_reference=False)))
+            except (OSError, ValueError):
+                continue
+    problems = [m for m in spelling_conflicts([*pairs, (path, sub)]) if m.startswith(f"{path}:")]
+    return problems[0] if problems else None
 
 
 def _build(args) -> int:

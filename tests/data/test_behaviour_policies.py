@@ -37,6 +37,19 @@ def test_bad_policy_files_are_rejected(tmp_path):
     torch.save({"format": "something-else"}, tmp_path / "bad.pt")
     with pytest.raises(ValueError, match="eor-actor-v1"):
         load_actor_file(tmp_path / "bad.pt")
+    (tmp_path / "garbage.pt").write_bytes(b"not a torch file")
+    with pytest.raises(ValueError, match="garbage.pt is not a readable eor-actor-v1 policy file"):
+        load_actor_file(tmp_path / "garbage.pt")
+
+
+def test_a_trained_runs_policy_file_loads_without_a_training_step(tmp_path):
+    """`eor train` and the grid-world runs write policy.pt by SAC.policy_file with an epoch, not a step."""
+    sac = SAC(SACConfig(obs_dim=2, act_dim=2, layers=2), seed=1)
+    torch.save(sac.policy_file(gym_id="eor/GridWorld-v0", epoch=3), tmp_path / "policy.pt")
+    pi = ActorPolicy(tmp_path / "policy.pt", stochastic=False)
+    assert pi.step is None
+    obs = np.zeros((4, 2))
+    np.testing.assert_allclose(pi.sample(obs, []), sac.act(obs, deterministic=True), atol=1e-6)
 
 
 def test_online_run_resumes_bit_identically(tmp_path):

@@ -26,6 +26,7 @@ def test_gridworld_build_loads_with_minari_and_has_reference_scores(grid_recipe)
     meta = ds.storage.metadata
     assert (meta["ref_min_score"], meta["ref_max_score"]) == (RANDOM_RETURN, OPTIMAL_RETURN)
     assert (meta["ref_min_score"], meta["ref_max_score"]) == reference_scores("eor/gridworld/random-v0")
+    assert meta["num_episodes_average_score"] == 1_000_000  # the exact-dynamics constants' Monte Carlo count
     assert ds.total_steps == 300 and ds.total_episodes == 10
     assert meta["algorithm_name"] == "test-policy" and "eval_env_spec" in meta
     returns = np.array([ep.rewards.sum() for ep in ds.iterate_episodes()])
@@ -53,6 +54,7 @@ def test_mujoco_layout_carries_the_full_state(hopper_recipe):
     assert report.steps >= 400
     ds = minari.load_dataset(hopper_recipe.dataset_id)
     assert minari.get_normalized_score(ds, np.array([1000.0])) == pytest.approx(1.0)
+    assert ds.storage.metadata["num_episodes_average_score"] == 100  # selection.json's reference_episodes
     task = get_task("hopper")
     for ep in ds.iterate_episodes():
         T = len(ep.actions)

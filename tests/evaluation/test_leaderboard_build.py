@@ -80,6 +80,14 @@ def test_cli_round_trip(tmp_path, monkeypatch, capsys):
     assert _run(*submit) == 2  # the cell exists: refused without --replace
     assert "pass --replace" in capsys.readouterr().err
     assert _run(*submit, "--replace") == 0
+    # another cell spelling the algorithm otherwise would make the build refuse the folder: submit refuses first
+    other = {**sub, "algorithm": "MY AGENT", "dataset_id": "eor/gridworld/noisy-optimal-v0"}
+    other_path = path.parent / file_name(other)
+    other_path.write_text(json.dumps(other))
+    assert _run(*submit, "--replace") == 2
+    assert "is spelled 'MY AGENT' in another submission; use that spelling" in capsys.readouterr().err
+    assert json.loads(path.read_text()) == sub  # left as it was
+    other_path.unlink()
     assert _run("leaderboard", "build", "--check") == 1  # no leaderboard.md yet: stale
     assert _run("leaderboard", "build") == 0
     assert _run("leaderboard", "build", "--check") == 0

@@ -155,6 +155,9 @@ def test_results_to_merge_must_agree(make_submission_dict):
         bad = {k: v for k, v in c.items() if k != key} if value is None else {**c, key: value}
         with pytest.raises(SubmissionError, match=words):
             make_submission([a, bad], "X", "gridworld", "v", 0, 0, "true", "CPU")
+    for ref in (5, True, [0.0, 1.0, 2.0], {"min": 0.0, "max": 1.0}, ["0", 1.0]):  # each names the field and form
+        with pytest.raises(SubmissionError, match=r"field 'reference_scores': must be a list \[min, max\]"):
+            make_submission([{**a, "reference_scores": ref}], "X", "gridworld", "v", 0, 0, "true", "CPU")
     assert merged["date"] == dt.datetime.now(dt.timezone.utc).date().isoformat()
 
 

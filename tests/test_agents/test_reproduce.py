@@ -134,6 +134,25 @@ def test_archive_keeps_what_summarize_and_evaluate_need_without_the_checkpoint(t
                  "--only", "nothing_*"]) == 2
     assert "matches no run" in capsys.readouterr().err
 
+    # the archive may not be --out itself (each run would lose its checkpoint), through any spelling of the path
+    assert main(["reproduce", "gridworld", "--out", str(runs), "--archive", str(runs / ".." / "runs")]) == 2
+    assert "run directory" in capsys.readouterr().err and (run / "checkpoint.pt").is_file()
+    # a damaged file stops the archive before any run is copied, naming the file
+    (runs / "other_run" / "history.pt").write_bytes((run / "history.pt").read_bytes()[:100])
+    assert main(["reproduce", "gridworld", "--out", str(runs), "--archive", str(tmp_path / "three")]) == 2
+    assert "other_run/history.pt is damaged" in capsys.readouterr().err
+    assert not [p for p in (tmp_path / "three").glob("*") if not p.name.startswith(".")]
+    (runs / "other_run" / "metrics.csv").write_text("epoch,q_mean\n1,2\n")
+    assert main(["reproduce", "gridworld", "--out", str(runs), "--archive", str(tmp_path / "three")]) == 2
+    assert "other_run/metrics.csv lacks the numeric column(s) return_mean" in capsys.readouterr().err
+    # the readers name the damaged file too (there are hundreds of run directories)
+    for view in ("--summarize", "--verdicts"):
+        assert main(["reproduce", "gridworld", view, "--out", str(runs)]) == 2
+        assert "other_run/metrics.csv lacks" in capsys.readouterr().err
+    (runs / "other_run" / "spec.json").write_text('{"agent": "sac",')
+    assert main(["reproduce", "gridworld", "--summarize", "--out", str(runs)]) == 2
+    assert "other_run/spec.json is not valid JSON" in capsys.readouterr().err
+
 
 def _row(agent: str, score: float, q: float, err_edge: float, err_other: float, alpha: float = 1e-3) -> dict:
     a = np.array
