@@ -92,6 +92,13 @@ def test_transition_cache_never_serves_a_changed_dataset(recorded):
 
     tr.write_cache(recorded, dataset_path(recorded).parents[2], {"observations": np.zeros((1, 2))}, "f" * 64)
     np.testing.assert_array_equal(load_transitions(recorded)["observations"], first["observations"])
+    # A damaged cache (a flipped byte fails the zip CRC; a cut one is no zip at all) is rebuilt, not an error.
+    path = cache_path(recorded, dataset_path(recorded).parents[2])
+    data = bytearray(path.read_bytes())
+    for damaged in (data[:len(data) // 2], data[:-40] + bytes(b ^ 0xFF for b in data[-40:-20]) + data[-20:],
+                    data[:200] + bytes(b ^ 0xFF for b in data[200:400]) + data[400:]):
+        path.write_bytes(bytes(damaged))
+        np.testing.assert_array_equal(load_transitions(recorded)["observations"], first["observations"])
 
 
 def _nudge_one_reward(recorded) -> None:
