@@ -150,7 +150,16 @@ def load_agent_checkpoint(path: str | os.PathLike) -> Policy:
     sac = SAC(SACConfig(**{**{k: v for k, v in config.items() if k in known}, "device": "cpu"}), seed=0)
     sac.actor.load_state_dict(actor)
     sac.actor.eval()
-    return lambda obs: sac.act(obs, deterministic=True)
+    obs_dim, trained_on = sac.config.obs_dim, obj.get("gym_id") if isinstance(obj, dict) else None
+
+    def policy(obs):
+        if np.ndim(obs) != 2 or np.shape(obs)[1] != obs_dim:  # else torch's "mat1 and mat2 shapes cannot be..."
+            raise ValueError(f"{path} is a policy for observations of size {obs_dim}"
+                             f"{f' (it was trained on {trained_on})' if trained_on else ''}; this env's observations "
+                             f"have shape {np.shape(obs)[1:]}")
+        return sac.act(obs, deterministic=True)
+
+    return policy
 
 
 def as_policy(policy) -> Policy:

@@ -121,6 +121,12 @@ def test_eor_agent_checkpoint(tmp_path):
     junk = save_checkpoint(tmp_path / "junk.pt", {"weights": 1})
     with pytest.raises(ValueError, match="holds no eor SAC agent"):
         evaluate(junk, GRID, episodes=2)
+    # a policy for another env: named with its input size and the env it was trained on, not a matmul error
+    hopper = sac_mod.SAC(sac_mod.SACConfig(obs_dim=11, act_dim=3, hidden=16, layers=2), seed=3)
+    other = save_checkpoint(tmp_path / "policy.pt", hopper.policy_file(gym_id="Hopper-v5", epoch=1))
+    with pytest.raises(ValueError, match=r"policy.pt is a policy for observations of size 11 \(it was trained on "
+                                         r"Hopper-v5\); this env's observations have shape \(2,\)"):
+        evaluate(other, GRID, episodes=2)
 
 
 @pytest.mark.parametrize("kwargs, message", [
