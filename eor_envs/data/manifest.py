@@ -129,7 +129,15 @@ def load_manifest() -> dict:
     path = manifest_path()
     if not path.is_file():
         return {"datasets": {}}
-    return read_json(path)
+    doc = read_json(path)
+    entries = doc.get("datasets") if isinstance(doc, dict) else None
+    bad = ([k for k, v in entries.items() if not (isinstance(v, dict) and isinstance(v.get("sha256"), dict))]
+           if isinstance(entries, dict) else None)
+    if bad is None or bad:
+        what = "no 'datasets' object" if bad is None else f"entries without a 'sha256' object: {', '.join(bad)}"
+        raise ValueError(f"{path} is not a dataset manifest ({what}); restore the shipped one with "
+                         "`git checkout -- datasets/manifest.json`")
+    return doc
 
 
 def record_entry(dataset_id: str, entry: dict) -> None:

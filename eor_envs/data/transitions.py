@@ -28,7 +28,17 @@ def open_dataset(dataset_id: str, root: str | Path | None = None):
     path = dataset_path(dataset_id, None if root is None else Path(root))
     if not (path / "data").is_dir():
         raise FileNotFoundError(f"dataset {dataset_id} is not built at {path}; run `eor datasets build {dataset_id}`")
-    return minari.MinariDataset(path / "data")
+    try:
+        return minari.MinariDataset(path / "data")
+    except Exception as err:  # noqa: BLE001 (h5py, json and Minari each raise their own kinds on a damaged file)
+        raise unreadable(dataset_id, path, err) from err
+
+
+def unreadable(dataset_id: str, path: Path, err: Exception) -> ValueError:
+    """The error for a built dataset whose files cannot be read, saying which commands find and fix it."""
+    return ValueError(f"dataset {dataset_id} at {path} cannot be read ({type(err).__name__}: {err}); "
+                      f"`eor datasets verify {dataset_id}` names the damaged file, and "
+                      f"`eor datasets build --force {dataset_id}` rebuilds it")
 
 
 def episodes_to_transitions(episodes) -> dict[str, np.ndarray]:
@@ -94,12 +104,19 @@ def load_transitions(dataset_id: str, root: str | Path | None = None, cache: boo
     """
     root = Path(root) if root is not None else dataset_root()
     dataset = open_dataset(dataset_id, root)
+
+    def read() -> dict[str, np.ndarray]:
+        try:
+            return episodes_to_transitions(dataset.iterate_episodes())
+        except (OSError, KeyError, ValueError) as err:  # h5py opens main_data.hdf5 only here
+            raise unreadable(dataset_id, dataset_path(dataset_id, root), err) from err
+
     if not cache:
-        return episodes_to_transitions(dataset.iterate_episodes())
+        return read()
     sha = file_sha256(dataset_path(dataset_id, root) / MAIN_FILE)
     cached = _read_cache(cache_path(dataset_id, root), sha)
     if cached is not None:
         return cached
-    transitions = episodes_to_transitions(dataset.iterate_episodes())
+    transitions = read()
     write_cache(dataset_id, root, transitions, sha)
     return transitions

@@ -180,3 +180,25 @@ def test_an_unreadable_build_record_is_named(recorded):
     (dataset_path(recorded) / BUILD_RECORD).write_text("{not json")
     result = verify_dataset(recorded)
     assert not result.ok and "eor_build.json is unreadable" in str(result)
+
+
+@pytest.mark.parametrize("text, words", [
+    ('{"datasets": {"eor/gridworld/random-v0": ', "is not valid JSON"),
+    ("[]", "no 'datasets' object"),
+    ('{"datasets": {"eor/hopper/medium-v0": 5}}', "entries without a 'sha256' object: eor/hopper/medium-v0"),
+])
+def test_a_damaged_manifest_is_named_by_every_command(private_manifest, text, words, capsys):
+    private_manifest.write_text(text)
+    for command in (["datasets", "list"], ["datasets", "verify"]):
+        assert main(command) == 2
+        err = capsys.readouterr().err
+        assert str(private_manifest) in err and words in err, err
+
+
+@pytest.mark.parametrize("name, cut", [("metadata.json", 30), ("main_data.hdf5", 2000)])
+def test_a_truncated_dataset_file_is_named_with_the_commands_that_help(recorded, name, cut, capsys):
+    f = dataset_path(recorded) / "data" / name
+    f.write_bytes(f.read_bytes()[:cut])
+    assert main(["datasets", "info", recorded]) == 2
+    err = capsys.readouterr().err
+    assert f"dataset {recorded} at" in err and "cannot be read" in err and "eor datasets build --force" in err, err
