@@ -100,11 +100,22 @@ def load_paper_reference(path: str | os.PathLike) -> dict:
         raise ValueError(f"{path}: not a paper-reference JSON file: {err}") from None
     if not isinstance(ref, dict) or not isinstance(ref.get("tables"), list):
         raise ValueError(f"{path}: a paper-reference file is an object with a 'tables' list")
+    for key in ("source", "note"):
+        if not isinstance(ref.get(key), str):
+            raise ValueError(f"{path}: field {key!r} must be a string")
     for t, table in enumerate(ref["tables"]):
-        for row in table["rows"]:
+        if not (isinstance(table, dict) and isinstance(table.get("title"), str)
+                and isinstance(table.get("columns"), list) and isinstance(table.get("rows"), list)):
+            raise ValueError(f"{path}: tables[{t}] must be an object with a 'title', a 'columns' list and a "
+                             "'rows' list")
+        for r, row in enumerate(table["rows"]):
+            if not (isinstance(row, list) and row and isinstance(row[0], str)):
+                raise ValueError(f"{path}: tables[{t}].rows[{r}] must be a list [name, [mean, std], ...]")
             if len(row) != len(table["columns"]) + 1:
                 raise ValueError(f"{path}: tables[{t}] row {row[0]!r} has {len(row) - 1} values for "
                                  f"{len(table['columns'])} columns")
+            if not all(isinstance(cell, list) and len(cell) == 2 for cell in row[1:]):
+                raise ValueError(f"{path}: tables[{t}] row {row[0]!r}: each value must be a pair [mean, std]")
             for mean, std in row[1:]:
                 _num(mean, f"tables[{t}].{row[0]}")
                 if std is not None:

@@ -42,6 +42,21 @@ def test_build_is_deterministic_and_order_independent(make_submission_dict):
     assert "SAC" in one and "eor/gridworld/noisy-optimal-v0" in one and "1/2 datasets" in one
 
 
+@pytest.mark.parametrize("edit, words", [
+    (lambda r: r.update(tables=[1]), r"tables\[0\] must be an object"),
+    (lambda r: r["tables"][0]["rows"].append(["a", *[5] * len(r["tables"][0]["columns"])]), r"must be a pair"),
+    (lambda r: r["tables"][0]["rows"].append(7), r"rows\[\d+\] must be a list"),
+    (lambda r: r.pop("source"), r"field 'source' must be a string"),
+    (lambda r: r.pop("note"), r"field 'note' must be a string"),
+])
+def test_a_malformed_paper_reference_is_named(tmp_path, edit, words):
+    ref = json.loads(PAPER.read_text())
+    edit(ref)
+    (tmp_path / "p.json").write_text(json.dumps(ref))
+    with pytest.raises(ValueError, match=r"p\.json: .*" + words):
+        load_paper_reference(tmp_path / "p.json")
+
+
 def test_cells_are_mean_and_std_over_seeds(make_submission_dict):
     sub = make_submission_dict()
     x = np.mean(sub["normalized_scores"], axis=1)  # each seed's mean over its episodes, computed here
