@@ -51,6 +51,21 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
     return atomic_write_bytes(path, text.encode("utf-8"))
 
 
+def check_output_path(path: str | os.PathLike | None, flag: str) -> None:
+    """Refuse an output path the final write could not use (empty, a directory, under a file) before the work
+    that fills it, not after: ValueError naming `flag`. None (no output asked for) passes."""
+    if path is None:
+        return
+    if os.fspath(path) == "":
+        raise ValueError(f"{flag} is empty; give a file path")
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{flag} {path} is a directory; give a file path")
+    blocking = next((p for p in path.parents if p.exists() and not p.is_dir()), None)
+    if blocking is not None:
+        raise ValueError(f"{flag} {path}: {blocking} is a file, not a directory")
+
+
 def read_json(path: str | os.PathLike, **load_kwargs):
     """json.loads of the file at `path`; a file that is not valid JSON raises ValueError naming the file (a bare
     JSONDecodeError names only a line and column, useless among hundreds of run directories)."""

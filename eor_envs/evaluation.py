@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .atomic import atomic_write_json
+from .atomic import atomic_write_json, check_output_path
 
 GRIDWORLD_ENV_ID = "eor/GridWorld-v0"
 EPISODE_SEED_STRIDE = 1_000_000  # episode j of seed s is reset with s * stride + j
@@ -398,10 +398,9 @@ def _run(args) -> int:
     if os.getcwd() not in sys.path:
         sys.path.insert(0, os.getcwd())  # so that --policy mymodule:attr finds the user's own files
     policy = args.policy[0] if len(args.policy) == 1 else args.policy
-    if args.json not in (None, "-") and os.path.isdir(args.json):  # refused before the evaluation, not after it
-        print(f"eor evaluate: error: --json {args.json} is a directory; give a file path", file=sys.stderr)
-        return 2
     try:
+        if args.json != "-":
+            check_output_path(args.json, "--json")  # refused before the evaluation, not after it
         result = evaluate(policy, args.env_id, args.dataset_id, args.episodes, args.seeds,
                           args.num_envs, progress=not args.no_progress)
     except ValueError as err:

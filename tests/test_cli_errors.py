@@ -56,6 +56,21 @@ def test_paths_are_checked_before_the_work(tmp_path, capsys):
                "--episodes", "2", "--no-progress", "--json", str(tmp_path / "adir")])
     out, err = capsys.readouterr()
     assert rc == 2 and "is a directory" in err and "normalized score" not in out  # refused, not evaluated first
+    rc = main(["evaluate", "--policy", "eor_envs.gridworld.values:optimal_policy", "--env", "eor/GridWorld-v0",
+               "--episodes", "2", "--no-progress", "--json", ""])
+    out, err = capsys.readouterr()
+    assert rc == 2 and "--json is empty" in err and "normalized score" not in out  # not "nothing written, exit 0"
+    (tmp_path / "afile").write_text("x")
+    for argv, words in ((["model", "train", "--dataset", "eor/hopper/medium-v0", "--out", str(tmp_path / "adir")],
+                         "--out"),  # refused before the training, whose checkpoint would sit beside it
+                        (["model", "train", "--dataset", "eor/hopper/medium-v0", "--out", str(tmp_path / "m.pt"),
+                          "--checkpoint", str(tmp_path / "afile" / "c.ckpt")], "afile is a file"),
+                        (["model", "eval", "--model", str(tmp_path / "none.pt"), "--json", str(tmp_path / "adir")],
+                         "--json")):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert words in err and ("is a directory" in err or "is a file" in err), err
+    assert not (tmp_path / "m.pt").exists()
     assert main(["leaderboard", "validate", "--submissions-dir", str(tmp_path / "none")]) == 2
     assert "no submissions directory" in capsys.readouterr().err
     assert main(["leaderboard", "validate", "--submissions-dir", str(tmp_path / "adir")]) == 0

@@ -15,6 +15,8 @@ import argparse
 import os
 import sys
 
+from ..atomic import check_output_path
+
 
 def add_parser(subparsers, command: str) -> None:
     p = subparsers.add_parser(command, help="learned dynamics models: train, eval",
@@ -82,6 +84,8 @@ def _train(args: argparse.Namespace) -> int:
                              f"ids: {', '.join(MUJOCO_IDS)})")
     if (args.out or args.checkpoint) and len(ids) != 1:
         raise SystemExit("--out and --checkpoint need exactly one --dataset")
+    check_output_path(args.out, "--out")  # before the training, which would fail only at its final write
+    check_output_path(args.checkpoint, "--checkpoint")
     for dataset_id in ids:
         out = args.out or str(shipped_model_path(dataset_id))
         _train_one(args, dataset_id, out, args.checkpoint or _default_checkpoint(dataset_id, args.out))
@@ -148,6 +152,7 @@ def _eval(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)
     if args.model is None and args.dataset is None:
         raise SystemExit("give --dataset (uses its shipped model) or --model")
+    check_output_path(args.json, "--json")
     report = evaluate_model(args.model, dataset_id=args.dataset, num_starts=args.starts,
                             horizons=tuple(args.horizons), actions=args.actions, seed=args.seed,
                             deterministic=args.deterministic, policy_path=args.policy)
