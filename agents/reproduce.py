@@ -265,6 +265,9 @@ def reproduce_gridworld(args) -> int:
     from .gridworld_plots import load_runs
 
     out = Path(args.out)
+    modes = [name for name in ("summarize", "verdicts", "archive", "pending", "probe", "plot") if getattr(args, name)]
+    if len(modes) > 1:  # each returns before the next is looked at: a second would be silently ignored
+        raise SystemExit(f"--{' and --'.join(modes)} are separate actions: give one")
     reads_out = args.summarize or args.verdicts or args.archive or args.pending
     if reads_out and not args.pending and not out.is_dir():
         raise SystemExit(f"error: no run directory {out} (--out: where the runs to read are)")

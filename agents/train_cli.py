@@ -18,7 +18,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from eor_envs.cli import count
+from eor_envs.cli import count, seed
 
 
 def add_parser(subparsers, command: str) -> None:
@@ -28,7 +28,7 @@ def add_parser(subparsers, command: str) -> None:
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("algo", nargs="?", choices=ALGOS)
     p.add_argument("--dataset", help="an eor MuJoCo dataset id, e.g. eor/hopper/medium-v0")
-    p.add_argument("--seeds", type=count(0), nargs="+", default=[0])
+    p.add_argument("--seeds", type=seed(), nargs="+", default=[0])
     p.add_argument("--epochs", type=int, default=50)
     p.add_argument("--updates", type=int, default=1000, help="gradient updates per epoch")
     p.add_argument("--rollouts", type=int, default=50_000, help="rollouts per epoch (model-based algorithms)")

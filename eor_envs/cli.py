@@ -24,8 +24,12 @@ COMMANDS = {
 }
 
 
-def count(minimum: int = 1):
-    """An argparse type: an int >= minimum (`--epochs 0` is refused up front, not read as 'the default')."""
+SEED_MAX = 2**31 - 1  # a seed fits an int32, so every RNG it is passed to (numpy, torch, Gymnasium) takes it
+
+
+def count(minimum: int = 1, maximum: int | None = None):
+    """An argparse type: an int >= minimum (`--epochs 0` is refused up front, not read as 'the default') and
+    <= maximum when given (`seed()` for seeds)."""
     def parse(text: str) -> int:
         try:
             value = int(text)
@@ -33,9 +37,16 @@ def count(minimum: int = 1):
             raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
         if value < minimum:
             raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {value}")
+        if maximum is not None and value > maximum:
+            raise argparse.ArgumentTypeError(f"must be <= {maximum}, got {value}")
         return value
     parse.__name__ = f"integer >= {minimum}"
     return parse
+
+
+def seed() -> callable:
+    """An argparse type for a seed: an int in [0, SEED_MAX]."""
+    return count(0, SEED_MAX)
 
 
 def nonnegative(text: str) -> float:
@@ -53,6 +64,9 @@ def nonnegative(text: str) -> float:
 # without a field, an output path that is a directory, a policy of the wrong input size): main() prints its
 # message as the command's error instead of a traceback; EOR_TRACEBACK=1 shows the traceback.
 USER_ERRORS = (ValueError, OSError, KeyError, RuntimeError, EOFError, pickle.UnpicklingError)
+
+
+RESUMABLE = ("train", "reproduce", "model")  # commands whose runs checkpoint as they go
 
 
 def _message(err: BaseException) -> str:
@@ -94,6 +108,12 @@ def main(argv: list[str] | None = None) -> int:
         # the interpreter's own final flush does not print a traceback; 141 = 128 + SIGPIPE, the shell's code.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141
+    except KeyboardInterrupt:  # Ctrl-C: a user's stop, not a crash; training commands resume from their checkpoint
+        if os.environ.get("EOR_TRACEBACK"):
+            raise
+        resumes = " (started again, it resumes from its last checkpoint)" if args.command in RESUMABLE else ""
+        print(f"eor {args.command}: interrupted{resumes}", file=sys.stderr)
+        return 130  # 128 + SIGINT, the shell's code
     except SystemExit as stop:
         if not isinstance(stop.code, str):  # sys.exit(n), a worker's signal exit: as they are
             raise

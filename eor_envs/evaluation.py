@@ -204,7 +204,10 @@ def _actions(policy: Policy, obs: np.ndarray, act_dim: int) -> np.ndarray:
     a = policy(obs)
     if hasattr(a, "detach"):  # a torch tensor returned by a plain callable
         a = a.detach().cpu().numpy()
-    a = np.asarray(a, dtype=np.float64)
+    try:
+        a = np.asarray(a, dtype=np.float64)
+    except (TypeError, ValueError) as err:  # a dict, None, strings, ragged lists
+        raise ValueError(f"policy returned {type(a).__name__}, not an array of actions [n, {act_dim}] ({err})") from err
     if a.shape != (len(obs), act_dim):
         raise ValueError(f"policy returned actions of shape {a.shape} for observations of shape {obs.shape}; "
                          f"expected {(len(obs), act_dim)}")

@@ -9,7 +9,7 @@ import re
 
 import pytest
 
-from eor_envs.cli import count, main, nonnegative
+from eor_envs.cli import SEED_MAX, count, main, nonnegative, seed
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -27,6 +27,22 @@ def test_reproduce_refuses_bad_counts_before_any_run_starts(tmp_path, capsys, ar
         main(["reproduce", "gridworld", "--out", str(tmp_path / "runs"), *argv])
     assert exit_.value.code == 2 and message in capsys.readouterr().err
     assert not (tmp_path / "runs").exists()
+
+
+def test_two_actions_of_reproduce_are_refused_not_one_ignored(tmp_path, capsys):
+    assert main(["reproduce", "gridworld", "--summarize", "--probe", str(tmp_path), "--out", str(tmp_path)]) == 2
+    assert "--summarize and --probe are separate actions" in capsys.readouterr().err
+
+
+def test_ctrl_c_is_reported_in_one_line_with_the_unix_exit_code(monkeypatch, capsys):
+    import agents.reproduce
+
+    def interrupted(args):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(agents.reproduce, "reproduce_gridworld", interrupted)
+    assert main(["reproduce", "gridworld"]) == 130
+    assert capsys.readouterr().err == ("eor reproduce: interrupted (started again, it resumes from its last "
+                                       "checkpoint)\n")
 
 
 def test_reading_views_name_a_missing_run_directory(tmp_path, capsys):
@@ -75,12 +91,16 @@ def test_paths_are_checked_before_the_work(tmp_path, capsys):
     assert "no submissions directory" in capsys.readouterr().err
     assert main(["leaderboard", "validate", "--submissions-dir", str(tmp_path / "adir")]) == 0
     assert "nothing to validate" in capsys.readouterr().out
+    assert main(["leaderboard", "validate", "--submissions-dir", str(tmp_path / "adir"), str(tmp_path / "n.json")]) == 1
+    assert "n.json: no such file" in capsys.readouterr().out
 
 
 def test_the_argument_types():
     assert count()("3") == 3 and count(2)("2") == 2 and nonnegative("0") == 0.0 and nonnegative("1e-3") == 1e-3
+    assert seed()("0") == 0 and seed()(str(SEED_MAX)) == SEED_MAX
     for parse, text in ((count(), "0"), (count(2), "1"), (count(), "1.5"), (nonnegative, "-1"),
-                        (nonnegative, "inf"), (nonnegative, "x")):
+                        (nonnegative, "inf"), (nonnegative, "x"), (seed(), "-1"), (seed(), str(SEED_MAX + 1)),
+                        (seed(), "99999999999999999999")):
         with pytest.raises(argparse.ArgumentTypeError):
             parse(text)
 

@@ -301,6 +301,8 @@ def submission_paths(directory: Path) -> list[Path]:
 def load_submission_file(path: Path, strict_reference: bool) -> dict:
     """One submission file, checked as a leaderboard entry: a regular file named after its content."""
     path = Path(path)
+    if not path.exists() and not path.is_symlink():
+        raise ValueError(f"{path}: no such file")
     if path.is_symlink() or not path.is_file():
         raise ValueError(f"{path}: submissions must be regular files (no links or folders)")
     if not FILE_NAME.fullmatch(path.name):

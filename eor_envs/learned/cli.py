@@ -19,6 +19,8 @@ from ..atomic import check_output_path
 
 
 def add_parser(subparsers, command: str) -> None:
+    from ..cli import seed  # (eor_envs.cli imports this module when it builds its parser)
+
     p = subparsers.add_parser(command, help="learned dynamics models: train, eval",
                               description="Train a dynamics ensemble on a dataset, or evaluate one against the oracle.")
     sub = p.add_subparsers(dest="model_command", metavar="ACTION", required=True)
@@ -36,7 +38,7 @@ def add_parser(subparsers, command: str) -> None:
     t.add_argument("--hidden", type=int, nargs="+", default=[200, 200, 200, 200])
     t.add_argument("--batch-size", type=int, default=256)
     t.add_argument("--lr", type=float, default=1e-3)
-    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--seed", type=seed(), default=0)
     t.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     t.add_argument("--half", action="store_true", help="store the weights as float16 (half the file size)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -52,7 +54,7 @@ def add_parser(subparsers, command: str) -> None:
                         "loop (default: the task's shipped expert; see --policy)")
     e.add_argument("--policy", help="actor file for --actions policy (the datasets/policies format)")
     e.add_argument("--deterministic", action="store_true", help="use the elites' mean prediction")
-    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--seed", type=seed(), default=0)
     e.add_argument("--json", help="also write the report as JSON to this file")
     e.set_defaults(func=_reporting_errors(_eval))
 

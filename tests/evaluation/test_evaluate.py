@@ -155,6 +155,8 @@ def test_bad_arguments_are_refused(kwargs, message):
     (lambda obs: np.zeros((len(obs), 3)), "shape"),
     (lambda obs: np.zeros(2), "shape"),
     (lambda obs: np.full(obs.shape, np.nan), "non-finite"),
+    (lambda obs: {"a": obs}, r"policy returned dict, not an array of actions \[n, 2\]"),
+    (lambda obs: None, "shape"),
     (42, "not a policy"),
     ("no_such_module_xyz:f", "cannot import"),
     ("eor_envs.gridworld.values:nothing_here", "has no attribute"),
