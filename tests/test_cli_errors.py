@@ -92,7 +92,7 @@ def test_paths_are_checked_before_the_work(tmp_path, capsys):
     assert main(["leaderboard", "validate", "--submissions-dir", str(tmp_path / "adir")]) == 0
     assert "nothing to validate" in capsys.readouterr().out
     assert main(["leaderboard", "validate", "--submissions-dir", str(tmp_path / "adir"), str(tmp_path / "n.json")]) == 1
-    assert "n.json: no such file" in capsys.readouterr().out
+    assert "n.json: no such file" in capsys.readouterr().err
 
 
 def test_the_argument_types():
