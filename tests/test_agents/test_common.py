@@ -157,6 +157,13 @@ def test_checkpoint_is_atomic_and_roundtrips(tmp_path, monkeypatch):
     assert [p.name for p in path.parent.iterdir()] == ["state.pt"]  # no temp file left
     with pytest.raises(FileNotFoundError):
         load_checkpoint(tmp_path / "missing.pt")
+    # a damaged file is named (among hundreds of run directories), a checkpoint.pt with the way out
+    good = path.read_bytes()
+    for name, data in (("checkpoint.pt", good[: len(good) // 2]), ("history.pt", b"garbage")):
+        (tmp_path / name).write_bytes(data)
+        with pytest.raises(ValueError, match=f"{name} is damaged and cannot be loaded") as info:
+            load_checkpoint(tmp_path / name)
+        assert ("--no-resume" in str(info.value)) == (name == "checkpoint.pt")
 
 
 def test_csv_logger_resume_drops_rows_after_checkpoint(tmp_path):
