@@ -155,6 +155,6 @@ def load_runs(run_dirs: list[Path]) -> list[dict]:
         if missing:
             raise ValueError(f"{d / 'spec.json'} is not a grid-world run's spec (no {', '.join(missing)})")
         runs.append({"dir": d, "agent": spec["agent"], "label": spec["label"], "seed": spec["seed"], "spec": spec,
-                     "metrics": read_metrics(d, ("epoch", "return_mean", "q_mean")),
+                     "metrics": read_metrics(d, ("epoch", "score", "q_mean")),
                      "history": load_checkpoint(d / "history.pt") if (d / "history.pt").is_file() else None})
     return runs

@@ -58,7 +58,7 @@ def check_loadable(run_dir: Path, files: dict[str, bytes]) -> None:
 
     from .gridworld_plots import read_metrics
 
-    read_metrics(run_dir, ("epoch", "return_mean", "q_mean"))
+    read_metrics(run_dir, ("epoch", "score", "q_mean"))
     for name, data in files.items():
         if name.endswith(".pt"):
             try:

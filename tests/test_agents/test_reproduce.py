@@ -144,7 +144,7 @@ def test_archive_keeps_what_summarize_and_evaluate_need_without_the_checkpoint(t
     assert not [p for p in (tmp_path / "three").glob("*") if not p.name.startswith(".")]
     (runs / "other_run" / "metrics.csv").write_text("epoch,q_mean\n1,2\n")
     assert main(["reproduce", "gridworld", "--out", str(runs), "--archive", str(tmp_path / "three")]) == 2
-    assert "other_run/metrics.csv lacks the numeric column(s) return_mean" in capsys.readouterr().err
+    assert "other_run/metrics.csv lacks the numeric column(s) score" in capsys.readouterr().err
     # the readers name the damaged file too (there are hundreds of run directories)
     for view in ("--summarize", "--verdicts"):
         assert main(["reproduce", "gridworld", view, "--out", str(runs)]) == 2
@@ -179,6 +179,17 @@ def test_plain_words_judge_overestimation_against_the_true_values_not_only_the_b
     # (0.1 * 1.36 * 99 = 13.5), not an overestimate; at auto alpha's 1e-3 the same 11 is one
     plateau = plain_words([_row("Fixed", -0.1, 11.3, 10.9, 11.3, alpha=0.1), _row("Auto", -0.1, 11.3, 10.9, 11.3)])
     assert plateau.splitlines()[0].startswith("In short: Auto overestimated")
+
+
+def _pt(obj) -> bytes:
+    """What torch.save writes for `obj`: the archive loads every .pt file it copies."""
+    import io
+
+    import torch
+
+    buf = io.BytesIO()
+    torch.save(obj, buf)
+    return buf.getvalue()
 
 
 def _write_run(root, name: str, seed: int, scores, q_means, errs, alpha: float = 1e-3, **spec_fields):
@@ -309,7 +320,7 @@ def test_archiving_finished_runs_skips_unfinished_and_live_claimed_ones(tmp_path
                                  ("stale", True, dead)]:
         d = _write_run(src, name, 0, [10, 99], [50, 90], [-20, -5])
         if history:
-            (d / "history.pt").write_bytes(b"h")
+            (d / "history.pt").write_bytes(_pt("h"))
         if owner:
             (d / "claim").write_text(json.dumps(owner))
     assert main(["reproduce", "gridworld", "--out", str(src), "--archive", str(dst), "--finished"]) == 0
@@ -328,14 +339,14 @@ def test_archiving_never_replaces_a_finished_copy_by_a_restarted_run_and_swaps_w
 
     src, dst = tmp_path / "runs", tmp_path / "archive"
     d = _write_run(src, "run", 0, [10, 99], [50, 90], [-20, -5])
-    (d / "history.pt").write_bytes(b"h")
-    (d / "policy.pt").write_bytes(b"old policy")
+    (d / "history.pt").write_bytes(_pt("h"))
+    (d / "policy.pt").write_bytes(_pt("old policy"))
     assert archive_runs(src, dst) == ["run"]
     (d / "history.pt").unlink()  # started over (--no-resume): unfinished, one epoch so far
     (d / "policy.pt").unlink()
     (d / "metrics.csv").write_text((d / "metrics.csv").read_text().splitlines()[0] + "\n")
     assert archive_runs(src, dst) == []
-    assert (dst / "run" / "policy.pt").read_bytes() == b"old policy" and (dst / "run" / "history.pt").exists()
+    assert (dst / "run" / "policy.pt").read_bytes() == _pt("old policy") and (dst / "run" / "history.pt").exists()
     import agents.study_archive as study_archive
 
     real = os.rename
@@ -351,7 +362,7 @@ def test_archiving_never_replaces_a_finished_copy_by_a_restarted_run_and_swaps_w
             _replace_dir(dst / "run", {"metrics.csv": b"epoch\n"})
     finally:
         study_archive.os.rename = real
-    assert (dst / "run" / "policy.pt").read_bytes() == b"old policy"
+    assert (dst / "run" / "policy.pt").read_bytes() == _pt("old policy")
     # a crash between the swap's two renames leaves the old copy aside: the next swap of that run restores it first
     work = dst / ".archive-tmp"
     work.mkdir()
@@ -376,7 +387,7 @@ def test_a_run_continued_to_more_epochs_does_not_replace_its_finished_archived_c
 
     src, dst = tmp_path / "runs", tmp_path / "archive"
     d = _write_run(src, "run", 0, [10, 99], [50, 90], [-20, -5])  # finished at its 2 epochs
-    (d / "history.pt").write_bytes(b"h")
+    (d / "history.pt").write_bytes(_pt("h"))
     assert archive_runs(src, dst) == ["run"]
     spec = json.loads((d / "spec.json").read_text())
     (d / "spec.json").write_text(json.dumps({**spec, "epochs": 4}))  # continued (run names omit epochs) ...
