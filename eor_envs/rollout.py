@@ -30,6 +30,7 @@ Semantics of `TruncatedRolloutVectorEnv`:
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any, Protocol, runtime_checkable
 
 import gymnasium as gym
@@ -105,6 +106,25 @@ def check_seed(seed) -> None:
                          f"{seed!r} (per-env seeds need vectorization_mode='sync')")
 
 
+def reset_options(options) -> dict:
+    """A copy of reset's `options` (None: none), refused unless a mapping, so a reset can check all of them
+    before it seeds or draws anything: a reset that raises leaves the env as it was."""
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise ValueError(f"reset options must be a dict, got {type(options).__name__}")
+    return dict(options)
+
+
+def check_reset_mask(mask, num_envs: int) -> np.ndarray:
+    """Gymnasium's `reset_mask` option: a bool array [num_envs] (ints or NaN would be cast to a mask silently)."""
+    m = np.asarray(mask)
+    if m.dtype != np.bool_ or m.shape != (num_envs,):
+        raise ValueError(f"reset_mask must be a bool array of shape [{num_envs}], got dtype {m.dtype} and shape "
+                         f"{m.shape}")
+    return m
+
+
 def batch_of_one(value, shape: tuple, what: str = "action") -> np.ndarray:
     """A single env's action (or state) as a batch of one, its shape checked first, so the error names
     the shape the user must give, not the batched one."""
@@ -178,12 +198,14 @@ class TruncatedRolloutVectorEnv(VectorEnv):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         check_seed(seed)
-        super().reset(seed=seed)  # seeds self.np_random (Gymnasium's seeding)
-        options = dict(options or {})
+        options = reset_options(options)  # every option is checked before the generator is seeded or drawn from
         mask = options.pop("reset_mask", None)
+        if mask is not None:
+            mask = check_reset_mask(mask, self.num_envs)
         given = self.dynamics.states_from_options(options, self.num_envs) if options else None
         if options and given is None:
             raise ValueError(f"unknown reset options {sorted(options)}")
+        super().reset(seed=seed)  # seeds self.np_random (Gymnasium's seeding)
         new = given if given is not None else self.starts.sample(self.np_random, self.num_envs)
         if mask is None or self._states is None:
             self._states = np.array(new, copy=True)
@@ -191,9 +213,6 @@ class TruncatedRolloutVectorEnv(VectorEnv):
             self._terminated[:] = False
             self._truncated[:] = False
         else:
-            mask = np.asarray(mask, dtype=bool)
-            if mask.shape != (self.num_envs,):
-                raise ValueError(f"reset_mask must have shape [{self.num_envs}], got {mask.shape}")
             states = self._states.copy()
             states[mask] = new[mask]
             self._states = states
@@ -264,7 +283,7 @@ class SingleRolloutEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         opts = None
-        if options:  # single-env options hold one state; the vector env wants a batch of one
+        if options := reset_options(options):  # single-env options hold one state; the vector env wants a batch
             opts = {k: np.asarray(v)[None] if k != "reset_mask" else v for k, v in options.items()}
         obs, info = self.vector_env.reset(seed=seed, options=opts)
         return obs[0], _unbatch(info)

@@ -16,6 +16,7 @@ from ..rollout import (
     batch_of_one,
     check_seed,
     inner_np_random,
+    reset_options,
 )
 from . import core
 from .core import DEFAULT_PARAMS, GridWorldParams
@@ -116,14 +117,12 @@ class GridWorldVectorEnv(VectorEnv):
 
     def reset(self, *, seed=None, options=None):
         check_seed(seed)
-        super().reset(seed=seed)
-        options = dict(options or {})
-        if "states" in options:
-            self._states = core.validate_states(options.pop("states"), self.num_envs).copy()
-        else:
-            self._states = core.sample_starts(self.np_random, self.num_envs, self.params)
+        options = reset_options(options)  # all checked before seeding: a reset that raises leaves the env as it was
+        given = core.validate_states(options.pop("states"), self.num_envs).copy() if "states" in options else None
         if options:
             raise ValueError(f"unknown reset options {sorted(options)}")
+        super().reset(seed=seed)
+        self._states = given if given is not None else core.sample_starts(self.np_random, self.num_envs, self.params)
         self._t[:] = 0
         self._needs_reset[:] = False
         return self._states.copy(), {}  # a copy: a caller editing its observations must not move the envs

@@ -111,6 +111,46 @@ def test_rollout_env_reset_from_given_states_and_reset_mask():
         gym.make_vec("eor/GridWorldRollout-v0", num_envs=3, rollout_length=0)
 
 
+
+@pytest.mark.parametrize("env_id", ["eor/GridWorld-v0", "eor/GridWorldRollout-v0"])
+def test_a_reset_that_raises_leaves_the_env_as_it_was(env_id):
+    """Every option is checked before the generator is seeded or drawn from, or the states replaced."""
+    def run(bad_resets: bool):
+        vec = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point")
+        vec.reset(seed=0)
+        vec.step(np.ones((3, 2)))
+        if bad_resets:
+            for options in ({"typo": 1}, [1], "abc", {"states": np.full((3, 2), np.nan)},
+                            {"reset_mask": np.array([1, 0, 2])}, {"reset_mask": np.ones(2, bool)}):
+                with pytest.raises(ValueError):
+                    vec.reset(seed=5, options=options)
+        out = vec.step(np.ones((3, 2)))
+        again = vec.reset()  # unseeded: continues the generator
+        return out, again
+
+    (obs, rew, _, trunc, info), (obs2, _) = run(True)
+    (obs_ref, rew_ref, _, trunc_ref, info_ref), (obs2_ref, _) = run(False)
+    np.testing.assert_array_equal(obs, obs_ref)
+    np.testing.assert_array_equal(obs2, obs2_ref)
+    np.testing.assert_array_equal(trunc, trunc_ref)
+    if "rollout_step" in info:
+        np.testing.assert_array_equal(info["rollout_step"], info_ref["rollout_step"])
+
+
+def test_reset_options_name_their_form():
+    vec = gym.make_vec("eor/GridWorldRollout-v0", num_envs=3)
+    with pytest.raises(ValueError, match="reset options must be a dict, got list"):
+        vec.reset(options=[1])
+    vec.reset(seed=0)
+    with pytest.raises(ValueError, match=r"reset_mask must be a bool array of shape \[3\], got dtype int64"):
+        vec.reset(options={"reset_mask": np.array([0, 1, 2])})
+    with pytest.raises(ValueError, match=r"reset_mask must be a bool array of shape \[3\], got dtype bool and shape"):
+        vec.reset(options={"reset_mask": np.ones(2, bool)})
+    single = gym.make("eor/GridWorldRollout-v0")
+    with pytest.raises(ValueError, match="reset options must be a dict, got str"):
+        single.reset(options="abc")
+
+
 def test_rollout_env_with_custom_start_samplers():
     box = gym.make_vec("eor/GridWorldRollout-v0", num_envs=500, rollout_length=3,
                        starts=BoxStarts([5.0, 5.0], [6.0, 6.0]))
