@@ -46,6 +46,8 @@ def eval_env_for_dataset(dataset_id: str) -> str:
     """The evaluation env id of an eor dataset id ("eor/hopper/medium-v0" -> "Hopper-v5")."""
     if not isinstance(dataset_id, str) or not DATASET_ID.fullmatch(dataset_id):
         raise ValueError(f"dataset_id must look like 'eor/<task>/<name>-v<k>', got {dataset_id!r}")
+    from .data.ids import parse_dataset_id
+    parse_dataset_id(dataset_id)  # a made-up id would otherwise be recorded in the result (grid world) as if real
     if dataset_id.startswith("eor/gridworld/"):
         return GRIDWORLD_ENV_ID
     from .mujoco.evaluation_env import eval_env_id  # the oracle engineer's mapping is the authority
@@ -258,7 +260,12 @@ class EvaluationResult:
 
 
 def _seeds(seeds) -> tuple[int, ...]:
-    seeds = (seeds,) if isinstance(seeds, (int, np.integer)) and not isinstance(seeds, bool) else tuple(seeds)
+    if isinstance(seeds, (int, np.integer)) and not isinstance(seeds, bool):
+        seeds = (seeds,)
+    elif isinstance(seeds, (list, tuple, range, np.ndarray)):
+        seeds = tuple(seeds)
+    else:  # None, True, a string, a set (unordered): a raw "not iterable" or a silent reading otherwise
+        raise ValueError(f"seeds must be an integer or a list of integers, got {type(seeds).__name__} {seeds!r}")
     if not seeds:
         raise ValueError("seeds must not be empty")
     for s in seeds:
@@ -308,7 +315,12 @@ def run_episodes(policy: Policy, env, first_seed: int, episodes: int, progress=N
         alive[episodes - start:] = False  # a last, partial wave: surplus envs are ignored
         for _ in range(max_steps):
             a = _actions(policy, np.asarray(obs), act_dim).reshape((n, *env.single_action_space.shape))
-            obs, rew, term, trunc, _ = env.step(a.astype(env.single_action_space.dtype))
+            with np.errstate(over="ignore"):
+                cast = a.astype(env.single_action_space.dtype)
+            if not np.isfinite(cast).all():  # finite in float64, beyond float32's range: the policy's fault
+                raise ValueError(f"policy returned actions beyond the {cast.dtype} range of the action space "
+                                 f"(largest |action| {np.abs(a).max():g})")
+            obs, rew, term, trunc, _ = env.step(cast)
             ret += np.where(alive, rew, 0.0)
             done = alive & (np.asarray(term) | np.asarray(trunc))
             alive &= ~done
@@ -339,9 +351,10 @@ def evaluate(policy, env_id: str | None = None, dataset_id: str | None = None, e
     if (isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer))
             or not 1 <= episodes <= MAX_EPISODES):
         raise ValueError(f"episodes must be an integer in [1, {MAX_EPISODES}], got {episodes!r}")
-    num_envs = int(episodes if num_envs is None else num_envs)
-    if not 1 <= num_envs <= episodes:
-        raise ValueError(f"num_envs must be in [1, episodes={episodes}], got {num_envs}")
+    num_envs = episodes if num_envs is None else num_envs
+    if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or not 1 <= num_envs <= episodes:
+        raise ValueError(f"num_envs must be an integer in [1, episodes={episodes}], got {num_envs!r}")
+    num_envs = int(num_envs)
     many = isinstance(policy, (list, tuple))
     if many and len(policy) != len(seeds):
         raise ValueError(f"got {len(policy)} policies for {len(seeds)} seeds; "

@@ -106,6 +106,17 @@ def check_seed(seed) -> None:
                          f"{seed!r} (per-env seeds need vectorization_mode='sync')")
 
 
+def check_count(value, name: str, minimum: int = 1, maximum: int | None = None) -> int:
+    """An env argument that counts something (num_envs, rollout_length, num_threads, chunk_size): an int (not a
+    bool, float or string, which int() would silently round or parse) in [minimum, maximum]; else ValueError."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer):
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {type(value).__name__} {value!r}")
+    if value < minimum or (maximum is not None and value > maximum):
+        bound = f">= {minimum}" if maximum is None else f"in [{minimum}, {maximum}]"
+        raise ValueError(f"{name} must be {bound}, got {value}")
+    return int(value)
+
+
 def reset_options(options) -> dict:
     """A copy of reset's `options` (None: none), refused unless a mapping, so a reset can check all of them
     before it seeds or draws anything: a reset that raises leaves the env as it was."""
@@ -149,6 +160,9 @@ def inner_np_random(attr: str) -> property:
 def _check_starts(dynamics: BatchedDynamics, starts: StartStates) -> None:
     """Refuse a sampler whose states the dynamics cannot take (checked on one draw of a private RNG: the
     env's own stream is untouched), instead of failing obscurely at the first step."""
+    if not callable(getattr(starts, "sample", None)):
+        raise ValueError(f"starts must be a start-state sampler with sample(rng, n) (e.g. BoxStarts or "
+                         f"ArrayStarts(states) for fixed states), got {type(starts).__name__}")
     probe = np.asarray(starts.sample(np.random.default_rng(0), 1))
     what = f"the start sampler's states (shape {probe.shape[1:]})"
     try:
@@ -166,15 +180,12 @@ class TruncatedRolloutVectorEnv(VectorEnv):
     metadata = {"autoreset_mode": AutoresetMode.DISABLED, "render_modes": []}
 
     def __init__(self, dynamics: BatchedDynamics, starts: StartStates, num_envs: int = 1, rollout_length: int = 10):
-        if int(num_envs) < 1:
-            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
-        if int(rollout_length) != rollout_length or rollout_length < 1:
-            raise ValueError(f"rollout_length must be an integer >= 1, got {rollout_length}")
+        num_envs, rollout_length = check_count(num_envs, "num_envs"), check_count(rollout_length, "rollout_length")
         _check_starts(dynamics, starts)
         self.dynamics = dynamics
         self.starts = starts
-        self.num_envs = int(num_envs)
-        self.rollout_length = int(rollout_length)
+        self.num_envs = num_envs
+        self.rollout_length = rollout_length
         self.single_observation_space = dynamics.single_observation_space
         self.single_action_space = dynamics.single_action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)

@@ -14,6 +14,7 @@ from ..rollout import (
     StartStates,
     TruncatedRolloutVectorEnv,
     batch_of_one,
+    check_count,
     check_seed,
     inner_np_random,
     reset_options,
@@ -31,7 +32,14 @@ def _spaces(params: GridWorldParams):
 def _params(goal=None, horizon=None, gamma=None) -> GridWorldParams:
     kw = {k: v for k, v in (("goal", goal), ("horizon", horizon), ("gamma", gamma)) if v is not None}
     if "goal" in kw:
-        kw["goal"] = tuple(float(x) for x in kw["goal"])
+        g = kw["goal"]
+        try:
+            goal = np.asarray(g, dtype=np.float64) if not isinstance(g, str) else None
+        except (TypeError, ValueError):
+            goal = None
+        if goal is None or goal.shape != (2,) or not np.isfinite(goal).all():  # (None, 1) casts to NaN
+            raise ValueError(f"goal must be a pair of numbers (x, y), got {g!r}")
+        kw["goal"] = (float(goal[0]), float(goal[1]))
     return GridWorldParams(**kw) if kw else DEFAULT_PARAMS
 
 
@@ -103,10 +111,8 @@ class GridWorldVectorEnv(VectorEnv):
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(self, num_envs: int = 1, goal=None, horizon=None, render_mode: str | None = None):
-        if int(num_envs) < 1:
-            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        self.num_envs = check_count(num_envs, "num_envs")
         self.params = _params(goal, horizon)
-        self.num_envs = int(num_envs)
         self.single_observation_space, self.single_action_space = _spaces(self.params)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)

@@ -26,6 +26,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from ..rollout import check_count
 from .ensemble import GaussianEnsemble, InferenceForward
 from .penalties import get_penalty
 
@@ -37,14 +38,16 @@ class LearnedModelDynamics:
 
     def __init__(self, model: GaussianEnsemble, termination_fn: Callable[[np.ndarray], np.ndarray],
                  penalty: str | None = None, penalty_coef: float = 1.0, dtype: str = "float32",
-                 observe_fn: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+                 observe_fn: Callable[[np.ndarray, np.ndarray, int], np.ndarray] | None = None,
                  chunk_size: int = 4096, deterministic: bool = False):
         if dtype not in DTYPES:
             raise ValueError(f"dtype must be one of {sorted(DTYPES)}, got {dtype!r}")
-        if not np.isfinite(penalty_coef):
-            raise ValueError(f"penalty_coef must be finite, got {penalty_coef}")
-        if int(chunk_size) < 1:
-            raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
+        if (isinstance(penalty_coef, bool) or not isinstance(penalty_coef, int | float | np.integer | np.floating)
+                or not np.isfinite(penalty_coef) or penalty_coef < 0):  # a negative one would reward uncertainty
+            raise ValueError(f"penalty_coef must be a finite number >= 0, got {penalty_coef!r}")
+        chunk_size = check_count(chunk_size, "chunk_size")
+        if not isinstance(deterministic, bool | np.bool_):  # bool("no") is True: the diagnostic mode by accident
+            raise ValueError(f"deterministic must be True or False, got {deterministic!r}")
         self.model = model.eval()
         # Low precision for the matmuls only; the standardizer and log-variance bounds stay fp32.
         self.forward = InferenceForward(model, DTYPES[dtype])
@@ -57,9 +60,9 @@ class LearnedModelDynamics:
         self.penalty_name = penalty
         self.penalty_fn = None if penalty is None else get_penalty(penalty)
         self.penalty_coef = float(penalty_coef)
-        self.chunk_size = int(chunk_size)
+        self.chunk_size = chunk_size
         self.dtype = dtype
-        self.deterministic = bool(deterministic)
+        self.deterministic = bool(deterministic)  # (np.bool_ to bool)
         self.single_observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(self.obs_dim,), dtype=np.float64)
         # All eor MuJoCo tasks have ctrlrange [-1, 1]; MuJoCo clips controls to it, and so does this.
         self.single_action_space = gym.spaces.Box(-1.0, 1.0, shape=(self.act_dim,), dtype=np.float32)
@@ -79,7 +82,7 @@ class LearnedModelDynamics:
         if key is not None:
             obs = np.asarray(options.pop(key), dtype=np.float64)
         elif "qpos" in options and "qvel" in options and self.observe_fn is not None:
-            obs = self.observe_fn(options.pop("qpos"), options.pop("qvel"))
+            obs = self.observe_fn(options.pop("qpos"), options.pop("qvel"), num)  # checks their shapes, finiteness
         elif ("qpos" in options) != ("qvel" in options):
             raise ValueError("reset options must give both qpos and qvel, or neither")
         else:

@@ -16,6 +16,8 @@ SHIPPED_MODELS_DIR = Path(__file__).resolve().parent / "models"
 
 def shipped_model_path(dataset_id: str) -> Path:
     """Where the committed model of a dataset lives: `eor_envs/learned/models/<task>/<name>-v0.pt`."""
+    from ..data.ids import parse_dataset_id
+    parse_dataset_id(dataset_id)  # "unknown eor dataset id", not "no learned model at .../nope-v0.pt"
     task = task_from_dataset_id(dataset_id)
     return SHIPPED_MODELS_DIR / task.name / f"{str(dataset_id).split('/')[-1]}.pt"
 
@@ -89,7 +91,7 @@ def make_model_vector_env(num_envs: int = 1, task: str | TaskSpec | None = None,
         check_dataset(saved, dataset_id, checksum, content)
         starts = ArrayStarts(transitions["observations"]) if starts is None else starts
     dynamics = LearnedModelDynamics(saved.model, spec.termination_from_obs, penalty=penalty,
-                                    penalty_coef=penalty_coef, dtype=dtype, observe_fn=spec.observe,
+                                    penalty_coef=penalty_coef, dtype=dtype, observe_fn=spec.observe_checked,
                                     chunk_size=chunk_size, deterministic=deterministic)
     env = TruncatedRolloutVectorEnv(dynamics, starts, num_envs=num_envs,
                                     rollout_length=rollout_length)

@@ -30,7 +30,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
-from ..rollout import ArrayStarts, SingleRolloutEnv, StartStates, TruncatedRolloutVectorEnv
+from ..rollout import ArrayStarts, SingleRolloutEnv, StartStates, TruncatedRolloutVectorEnv, check_count
 from .starts import V5ResetStarts, dataset_start_states
 from .tasks import TaskSpec, get_task, task_from_dataset_id
 
@@ -60,9 +60,9 @@ class MujocoOracleDynamics:
 
     def __init__(self, task: TaskSpec | str, num_threads: int | None = None):
         self.task = get_task(task)
-        self.num_threads = default_num_threads() if num_threads is None else int(num_threads)
-        if self.num_threads < 1:
-            raise ValueError(f"num_threads must be >= 1, got {num_threads}")
+        # one MjData per thread: a typo of 10**6 would exhaust memory, so at most 4 per core this process may use
+        self.num_threads = (default_num_threads() if num_threads is None
+                            else check_count(num_threads, "num_threads", 1, 4 * default_num_threads()))
         self._build()
 
     def _build(self) -> None:
@@ -115,21 +115,17 @@ class MujocoOracleDynamics:
         if not np.isfinite(a).all():
             bad = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
             raise ValueError(f"actions must be finite; got {a[bad]} at index {bad}")
+        with np.errstate(over="ignore"):
+            cost_finite = np.isfinite(np.square(a).sum(axis=1))
+        if not cost_finite.all():  # v5's arithmetic would give the reward -inf, and no flag would say so
+            row = int(np.flatnonzero(~cost_finite)[0])
+            raise ValueError(f"actions too large: the control cost sum(a^2) of row {row} overflows {a.dtype} "
+                             f"(largest |a| {np.abs(a[row]).max():g}); the action space is [-1, 1]")
         return a
 
     def validate_states(self, qpos, qvel, num: int | None = None) -> np.ndarray:
         """concat(qpos, qvel) [num, nq + nv] of finite qpos [num, nq] and qvel [num, nv]; else ValueError."""
-        t = self.task
-        qpos, qvel = np.asarray(qpos, dtype=np.float64), np.asarray(qvel, dtype=np.float64)
-        n = "n" if num is None else num
-        if qpos.ndim != 2 or qpos.shape[1] != t.nq or (num is not None and len(qpos) != num):
-            raise ValueError(f"{t.gym_id} qpos must have shape [{n}, {t.nq}] (root x included), got {qpos.shape}")
-        if qvel.ndim != 2 or qvel.shape[1] != t.nv or len(qvel) != len(qpos):
-            raise ValueError(f"{t.gym_id} qvel must have shape [{len(qpos)}, {t.nv}], got {qvel.shape}")
-        states = np.concatenate((qpos, qvel), axis=1)
-        if not np.isfinite(states).all():
-            raise ValueError("qpos and qvel must be finite")
-        return states
+        return np.concatenate(self.task.check_state(qpos, qvel, num), axis=1)
 
     def states_from_options(self, options: dict, num: int) -> np.ndarray | None:
         if "qpos" not in options and "qvel" not in options:

@@ -71,6 +71,23 @@ class TaskSpec:
             qvel = np.clip(qvel, -self.obs_velocity_clip, self.obs_velocity_clip)
         return np.concatenate((qpos[..., 1:], qvel), axis=-1)
 
+    def check_state(self, qpos, qvel, num: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(qpos, qvel) as float64 after checking them: finite, qpos [num, nq] (root x included), qvel [num, nv]
+        (one batch size); else ValueError naming the array. The oracle's and the model env's reset options."""
+        qpos, qvel = np.asarray(qpos, dtype=np.float64), np.asarray(qvel, dtype=np.float64)
+        n = "n" if num is None else num
+        if qpos.ndim != 2 or qpos.shape[1] != self.nq or (num is not None and len(qpos) != num):
+            raise ValueError(f"{self.gym_id} qpos must have shape [{n}, {self.nq}] (root x included), got {qpos.shape}")
+        if qvel.ndim != 2 or qvel.shape[1] != self.nv or len(qvel) != len(qpos):
+            raise ValueError(f"{self.gym_id} qvel must have shape [{len(qpos)}, {self.nv}], got {qvel.shape}")
+        if not (np.isfinite(qpos).all() and np.isfinite(qvel).all()):
+            raise ValueError("qpos and qvel must be finite")
+        return qpos, qvel
+
+    def observe_checked(self, qpos, qvel, num: int | None = None) -> np.ndarray:
+        """`observe` of states that `check_state` accepts (a model env's qpos/qvel reset options)."""
+        return self.observe(*self.check_state(qpos, qvel, num))
+
     def state_from_obs(self, obs, x_position=0.0) -> tuple[np.ndarray, np.ndarray]:
         """(qpos, qvel) of observations, with the root x (not in the observation) set to `x_position`.
 

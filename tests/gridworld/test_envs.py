@@ -261,3 +261,23 @@ def test_the_single_env_docstring_is_the_vector_one_rewritten_for_one_env():
     assert "NEXT_STEP" in vector and "frame per env" in vector and "num_envs" in vector
     assert "ResetNeeded" in single
     assert not any(word in single for word in ("NEXT_STEP", "frame per env", "num_envs", "seed + i"))
+
+
+@pytest.mark.parametrize("make, kwargs, words", [
+    (gym.make_vec, {"id": "eor/GridWorld-v0", "num_envs": 2.5}, "num_envs must be an integer >= 1, got float"),
+    (gym.make_vec, {"id": "eor/GridWorld-v0", "num_envs": "3"}, "num_envs must be an integer >= 1, got str"),
+    (gym.make_vec, {"id": "eor/GridWorldRollout-v0", "num_envs": 2, "rollout_length": True},
+     "rollout_length must be an integer >= 1, got bool"),
+    (gym.make_vec, {"id": "eor/GridWorldRollout-v0", "num_envs": 2, "rollout_length": float("nan")},
+     "rollout_length must be an integer >= 1, got float"),
+    (gym.make_vec, {"id": "eor/GridWorld-v0", "num_envs": 2, "goal": "ab"}, "goal must be a pair of numbers"),
+    (gym.make_vec, {"id": "eor/GridWorld-v0", "num_envs": 2, "goal": 5}, "goal must be a pair of numbers"),
+    (gym.make_vec, {"id": "eor/GridWorld-v0", "num_envs": 2, "goal": (None, 1)}, "goal must be a pair of numbers"),
+    (gym.make_vec, {"id": "eor/GridWorld-v0", "num_envs": 2, "goal": np.zeros((2, 2))}, "goal must be a pair"),
+    (gym.make_vec, {"id": "eor/GridWorldRollout-v0", "num_envs": 2, "starts": np.zeros((3, 2))},
+     "starts must be a start-state sampler .* ArrayStarts"),
+])
+def test_bad_constructor_arguments_are_named(make, kwargs, words):
+    """int() would silently round 2.5, parse "3" and take True as 1; a bare array is not a sampler."""
+    with pytest.raises(ValueError, match=words):
+        make(**{"vectorization_mode": "vector_entry_point", **kwargs})

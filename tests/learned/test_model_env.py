@@ -184,6 +184,15 @@ def test_bad_arguments_raise_value_errors(dataset, tiny_model):
         env.step(np.zeros((2, 4)))
     with pytest.raises(ValueError, match="finite"):
         env.step(np.full((2, 3), np.nan))
+    for kwargs, words in (({"penalty": "mopo", "penalty_coef": -5.0}, "penalty_coef must be a finite number >= 0"),
+                          ({"penalty": "mopo", "penalty_coef": "a"}, "penalty_coef must be a finite number >= 0"),
+                          ({"penalty": "mopo", "penalty_coef": True}, "penalty_coef must be a finite number >= 0"),
+                          ({"deterministic": "no"}, "deterministic must be True or False"),
+                          ({"chunk_size": 2.5}, "chunk_size must be an integer >= 1, got float"),
+                          ({"num_envs": True}, "num_envs must be an integer >= 1, got bool")):
+        kwargs = {"num_envs": 2, **kwargs}
+        with pytest.raises(ValueError, match=words):
+            make_model_vector_env(kwargs.pop("num_envs"), dataset_id=dataset, model_path=tiny_model, **kwargs)
 
 
 def test_ids_are_registered_and_import_stays_light():
@@ -276,3 +285,11 @@ def test_half_an_oracle_state_is_named(dataset, tiny_model):
     env = make_model_vector_env(2, dataset_id=dataset, model_path=tiny_model)
     with pytest.raises(ValueError, match="both qpos and qvel"):
         env.reset(options={"qpos": np.zeros((2, 6))})
+    # the oracle's checks: each array's own shape (not a split whose sizes add up), finiteness even of the root x
+    # that the observation drops, one batch size
+    for qpos, qvel, words in ((np.zeros((2, 7)), np.zeros((2, 5)), r"qpos must have shape \[2, 6\]"),
+                              (np.zeros((2, 12)), np.zeros((2, 0)), r"qpos must have shape \[2, 6\]"),
+                              (np.zeros((2, 6)), np.zeros((3, 6)), r"qvel must have shape \[2, 6\]"),
+                              (np.array([[np.nan, *[0.0] * 5]] * 2), np.zeros((2, 6)), "must be finite")):
+        with pytest.raises(ValueError, match=words):
+            env.reset(options={"qpos": qpos, "qvel": qvel})

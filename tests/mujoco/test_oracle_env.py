@@ -179,3 +179,24 @@ def test_without_dataset_starts_follow_v5_reset_distribution(task):
     else:
         assert np.abs(info["qvel"]).max() <= noise
     assert not spec.termination_from_state(info["qpos"], info["qvel"]).any()
+
+
+def test_num_threads_is_a_bounded_integer():
+    """One MjData per thread: a typo of 10**6 would exhaust memory before any error."""
+    from eor_envs.mujoco.oracle import default_num_threads
+    for bad, words in ((10**6, "num_threads must be in"), (2.5, "got float"), ("2", "got str"), (0, "in \\[1,")):
+        with pytest.raises(ValueError, match=words):
+            make_oracle_vector_env(2, "hopper", num_threads=bad)
+    make_oracle_vector_env(2, "hopper", num_threads=4 * default_num_threads()).close()
+
+
+def test_actions_whose_control_cost_overflows_are_refused():
+    """Finite, but sum(a^2) is inf in the action's dtype: v5 arithmetic would give the reward -inf silently."""
+    env = make_oracle_vector_env(2, "hopper", num_threads=1)
+    env.reset(seed=0)
+    for a in (np.array([[1e20, 0, 0], [0, 0, 0]], np.float32), np.array([[0, 0, 0], [1e200, 0, 0]])):
+        with pytest.raises(ValueError, match="actions too large: the control cost"):
+            env.step(a)
+    _, rew, *_ = env.step(np.array([[1e3, 0, 0], [0, 0, 0]], np.float32))  # large but finite: v5's cost
+    assert np.isfinite(rew).all()
+    env.close()
