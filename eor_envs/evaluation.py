@@ -20,26 +20,23 @@ This module imports no torch: torch is loaded only to read an eor agent checkpoi
 
 from __future__ import annotations
 
-import importlib
 import json
 import os
 import re
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .atomic import atomic_write_json, check_output_path
+from .policy_forms import Policy, as_policy, checked_actions, load_agent_checkpoint, resolve_attr  # noqa: F401
 
 GRIDWORLD_ENV_ID = "eor/GridWorld-v0"
 EPISODE_SEED_STRIDE = 1_000_000  # episode j of seed s is reset with s * stride + j
 MAX_EPISODES = 100_000
 MAX_SEED = 2**31 - 1 - EPISODE_SEED_STRIDE  # evaluation seeds fit an int32 (episode seeds, s * stride + j, need not)
 DATASET_ID = re.compile(r"eor/[a-z0-9]+/[a-z0-9]+(-[a-z0-9]+)*-v[0-9]+")  # Minari: namespace/env/name-vN
-
-Policy = Callable[[np.ndarray], np.ndarray]  # obs [n, obs_dim] -> actions [n, act_dim]
-
 
 # ----------------------------------------------------------------------------- reference scores
 def eval_env_for_dataset(dataset_id: str) -> str:
@@ -107,115 +104,6 @@ def check_env_and_dataset(env_id: str | None, dataset_id: str | None) -> str:
         raise ValueError(f"dataset {dataset_id!r} is evaluated on {eval_env_for_dataset(dataset_id)!r}, "
                          f"not {env_id!r}")
     return env_id
-
-
-# ----------------------------------------------------------------------------- policy forms
-def _sac_state(obj):
-    """The SAC state inside a checkpoint: SAC.state_dict(), an MBPO/online checkpoint holding one under
-    'agent', or an 'eor-actor-v1' policy file. Returns (config kwargs, actor weights) or None."""
-    if not isinstance(obj, dict):
-        return None
-    if obj.get("format") == "eor-actor-v1":
-        return {k: obj[k] for k in ("obs_dim", "act_dim", "hidden", "layers", "max_action")}, obj["actor"]
-    if isinstance(obj.get("config"), dict) and "actor" in obj and "critic" in obj:
-        return obj["config"], obj["actor"]
-    for key in ("agent", "mbpo", "sac"):
-        found = _sac_state(obj.get(key))
-        if found is not None:
-            return found
-    return None
-
-
-def load_agent_checkpoint(path: str | os.PathLike) -> Policy:
-    """A saved eor agent (agents.sac.SAC) as its deterministic policy. Imports torch.
-
-    The file is unpickled (torch.load): load only checkpoints you trust. Submissions never are.
-    """
-    try:
-        from dataclasses import fields
-
-        from agents.common.checkpoint import load_checkpoint
-        from agents.sac import SAC, SACConfig
-    except ImportError as err:
-        raise ValueError(f"eor agent checkpoints are not supported without the agents package ({err})") from err
-    try:
-        obj = load_checkpoint(path)
-    except Exception as err:  # torch raises many kinds of errors on a file that is not a checkpoint
-        raise ValueError(f"cannot load {path} as an eor checkpoint: {err}") from err
-    found = _sac_state(obj)
-    if found is None:
-        keys = sorted(obj) if isinstance(obj, dict) else type(obj).__name__
-        raise ValueError(f"{path} holds no eor SAC agent (a SAC state_dict, an MBPO checkpoint or an "
-                         f"eor-actor-v1 policy file); found {keys}")
-    config, actor = found
-    known = {f.name for f in fields(SACConfig)}
-    sac = SAC(SACConfig(**{**{k: v for k, v in config.items() if k in known}, "device": "cpu"}), seed=0)
-    sac.actor.load_state_dict(actor)
-    sac.actor.eval()
-    obs_dim, trained_on = sac.config.obs_dim, obj.get("gym_id") if isinstance(obj, dict) else None
-
-    def policy(obs):
-        if np.ndim(obs) != 2 or np.shape(obs)[1] != obs_dim:  # else torch's "mat1 and mat2 shapes cannot be..."
-            raise ValueError(f"{path} is a policy for observations of size {obs_dim}"
-                             f"{f' (it was trained on {trained_on})' if trained_on else ''}; this env's observations "
-                             f"have shape {np.shape(obs)[1:]}")
-        return sac.act(obs, deterministic=True)
-
-    return policy
-
-
-def as_policy(policy) -> Policy:
-    """Turn any supported policy form into `obs[n, d] -> act[n, a]`.
-
-    Forms, tried in this order: a "module:attr" string (resolved, then treated as below) or a path to
-    an eor checkpoint file; an object with `act(obs)` (eor agents); an object with a Stable-Baselines3
-    style `predict(obs, deterministic=True) -> (actions, state)`; a plain callable.
-    """
-    if isinstance(policy, (str, os.PathLike)):
-        text = os.fspath(policy)
-        if os.path.isfile(text):
-            return load_agent_checkpoint(text)
-        return as_policy(resolve_attr(text))
-    if callable(getattr(policy, "act", None)):
-        return lambda obs: policy.act(obs)
-    if callable(getattr(policy, "predict", None)):
-        return lambda obs: policy.predict(obs, deterministic=True)[0]
-    if callable(policy):
-        return policy
-    raise ValueError(f"not a policy: {type(policy).__name__} (need a callable, .act(obs), "
-                     f".predict(obs, deterministic=True), 'module:attr' or a checkpoint path)")
-
-
-def resolve_attr(spec: str):
-    """'package.module:attr.sub' -> the object (the module is imported)."""
-    module, sep, attr = spec.partition(":")
-    if not sep or not module or not attr:
-        raise ValueError(f"policy must be 'module:attr' or an existing checkpoint file, got {spec!r}")
-    try:
-        obj = importlib.import_module(module)
-    except ImportError as err:
-        raise ValueError(f"cannot import module {module!r} of policy {spec!r}: {err}") from err
-    for name in attr.split("."):
-        if not hasattr(obj, name):
-            raise ValueError(f"module {module!r} has no attribute {attr!r} (policy {spec!r})")
-        obj = getattr(obj, name)
-    return obj
-
-
-def _actions(policy: Policy, obs: np.ndarray, act_dim: int) -> np.ndarray:
-    a = policy(obs)
-    if hasattr(a, "detach"):  # a torch tensor returned by a plain callable
-        a = a.detach().cpu().numpy()
-    try:
-        a = np.asarray(a, dtype=np.float64)
-    except (TypeError, ValueError) as err:  # a dict, None, strings, ragged lists
-        raise ValueError(f"policy returned {type(a).__name__}, not an array of actions [n, {act_dim}] ({err})") from err
-    if a.shape != (len(obs), act_dim):
-        raise ValueError(f"policy returned actions of shape {a.shape} for observations of shape {obs.shape}; "
-                         f"expected {(len(obs), act_dim)}")
-    if not np.isfinite(a).all():
-        raise ValueError("policy returned non-finite actions (NaN or inf)")
-    return a
 
 
 # ----------------------------------------------------------------------------- evaluation
@@ -314,7 +202,7 @@ def run_episodes(policy: Policy, env, first_seed: int, episodes: int, progress=N
         ret, alive = np.zeros(n), np.ones(n, dtype=bool)
         alive[episodes - start:] = False  # a last, partial wave: surplus envs are ignored
         for _ in range(max_steps):
-            a = _actions(policy, np.asarray(obs), act_dim).reshape((n, *env.single_action_space.shape))
+            a = checked_actions(policy, np.asarray(obs), act_dim).reshape((n, *env.single_action_space.shape))
             with np.errstate(over="ignore"):
                 cast = a.astype(env.single_action_space.dtype)
             if not np.isfinite(cast).all():  # finite in float64, beyond float32's range: the policy's fault

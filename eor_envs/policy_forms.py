@@ -1,0 +1,125 @@
+"""The policy forms `eor evaluate` and `evaluate()` accept, each turned into `obs [n, obs_dim] -> actions
+[n, act_dim]` (`as_policy`): a "module:attr" string, a path to an eor agent checkpoint, an object with `act` or a
+Stable-Baselines3 style `predict`, or a plain callable; and the check of what a policy returns (`checked_actions`).
+
+This module imports no torch: torch is loaded only to read an eor agent checkpoint.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+from collections.abc import Callable
+
+import numpy as np
+
+Policy = Callable[[np.ndarray], np.ndarray]  # obs [n, obs_dim] -> actions [n, act_dim]
+
+
+def _sac_state(obj):
+    """The SAC state inside a checkpoint: SAC.state_dict(), an MBPO/online checkpoint holding one under
+    'agent', or an 'eor-actor-v1' policy file. Returns (config kwargs, actor weights) or None."""
+    if not isinstance(obj, dict):
+        return None
+    if obj.get("format") == "eor-actor-v1":
+        return {k: obj[k] for k in ("obs_dim", "act_dim", "hidden", "layers", "max_action")}, obj["actor"]
+    if isinstance(obj.get("config"), dict) and "actor" in obj and "critic" in obj:
+        return obj["config"], obj["actor"]
+    for key in ("agent", "mbpo", "sac"):
+        found = _sac_state(obj.get(key))
+        if found is not None:
+            return found
+    return None
+
+
+def load_agent_checkpoint(path: str | os.PathLike) -> Policy:
+    """A saved eor agent (agents.sac.SAC) as its deterministic policy. Imports torch.
+
+    The file is unpickled (torch.load): load only checkpoints you trust. Submissions never are.
+    """
+    try:
+        from dataclasses import fields
+
+        from agents.common.checkpoint import load_checkpoint
+        from agents.sac import SAC, SACConfig
+    except ImportError as err:
+        raise ValueError(f"eor agent checkpoints are not supported without the agents package ({err})") from err
+    try:
+        obj = load_checkpoint(path)
+    except Exception as err:  # torch raises many kinds of errors on a file that is not a checkpoint
+        raise ValueError(f"cannot load {path} as an eor checkpoint: {err}") from err
+    found = _sac_state(obj)
+    if found is None:
+        keys = sorted(obj) if isinstance(obj, dict) else type(obj).__name__
+        raise ValueError(f"{path} holds no eor SAC agent (a SAC state_dict, an MBPO checkpoint or an "
+                         f"eor-actor-v1 policy file); found {keys}")
+    config, actor = found
+    known = {f.name for f in fields(SACConfig)}
+    sac = SAC(SACConfig(**{**{k: v for k, v in config.items() if k in known}, "device": "cpu"}), seed=0)
+    sac.actor.load_state_dict(actor)
+    sac.actor.eval()
+    obs_dim, trained_on = sac.config.obs_dim, obj.get("gym_id") if isinstance(obj, dict) else None
+
+    def policy(obs):
+        if np.ndim(obs) != 2 or np.shape(obs)[1] != obs_dim:  # else torch's "mat1 and mat2 shapes cannot be..."
+            raise ValueError(f"{path} is a policy for observations of size {obs_dim}"
+                             f"{f' (it was trained on {trained_on})' if trained_on else ''}; this env's observations "
+                             f"have shape {np.shape(obs)[1:]}")
+        return sac.act(obs, deterministic=True)
+
+    return policy
+
+
+def as_policy(policy) -> Policy:
+    """Turn any supported policy form into `obs[n, d] -> act[n, a]`.
+
+    Forms, tried in this order: a "module:attr" string (resolved, then treated as below) or a path to
+    an eor checkpoint file; an object with `act(obs)` (eor agents); an object with a Stable-Baselines3
+    style `predict(obs, deterministic=True) -> (actions, state)`; a plain callable.
+    """
+    if isinstance(policy, (str, os.PathLike)):
+        text = os.fspath(policy)
+        if os.path.isfile(text):
+            return load_agent_checkpoint(text)
+        return as_policy(resolve_attr(text))
+    if callable(getattr(policy, "act", None)):
+        return lambda obs: policy.act(obs)
+    if callable(getattr(policy, "predict", None)):
+        return lambda obs: policy.predict(obs, deterministic=True)[0]
+    if callable(policy):
+        return policy
+    raise ValueError(f"not a policy: {type(policy).__name__} (need a callable, .act(obs), "
+                     f".predict(obs, deterministic=True), 'module:attr' or a checkpoint path)")
+
+
+def resolve_attr(spec: str):
+    """'package.module:attr.sub' -> the object (the module is imported)."""
+    module, sep, attr = spec.partition(":")
+    if not sep or not module or not attr:
+        raise ValueError(f"policy must be 'module:attr' or an existing checkpoint file, got {spec!r}")
+    try:
+        obj = importlib.import_module(module)
+    except ImportError as err:
+        raise ValueError(f"cannot import module {module!r} of policy {spec!r}: {err}") from err
+    for name in attr.split("."):
+        if not hasattr(obj, name):
+            raise ValueError(f"module {module!r} has no attribute {attr!r} (policy {spec!r})")
+        obj = getattr(obj, name)
+    return obj
+
+
+def checked_actions(policy: Policy, obs: np.ndarray, act_dim: int) -> np.ndarray:
+    """`policy(obs)` as float64 actions [n, act_dim], finite; else ValueError saying what the policy returned."""
+    a = policy(obs)
+    if hasattr(a, "detach"):  # a torch tensor returned by a plain callable
+        a = a.detach().cpu().numpy()
+    try:
+        a = np.asarray(a, dtype=np.float64)
+    except (TypeError, ValueError) as err:  # a dict, None, strings, ragged lists
+        raise ValueError(f"policy returned {type(a).__name__}, not an array of actions [n, {act_dim}] ({err})") from err
+    if a.shape != (len(obs), act_dim):
+        raise ValueError(f"policy returned actions of shape {a.shape} for observations of shape {obs.shape}; "
+                         f"expected {(len(obs), act_dim)}")
+    if not np.isfinite(a).all():
+        raise ValueError("policy returned non-finite actions (NaN or inf)")
+    return a
