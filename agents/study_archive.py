@@ -52,20 +52,13 @@ def archive_runs(src: Path, dst: Path, finished_only: bool = False, names: set[s
 def check_loadable(run_dir: Path, files: dict[str, bytes]) -> None:
     """Raise ValueError naming the file if any of a run's files (name -> bytes) cannot be read back: an archived
     run counts as finished (`--finished-in`), so a damaged copy would never be trained again."""
-    import io
-
-    import torch
-
+    from .common.checkpoint import load_checkpoint
     from .gridworld_plots import read_metrics
 
     read_metrics(run_dir, ("epoch", "score", "q_mean"))
-    for name, data in files.items():
+    for name in files:
         if name.endswith(".pt"):
-            try:
-                torch.load(io.BytesIO(data), map_location="cpu", weights_only=False)
-            except Exception as err:  # noqa: BLE001 (any failure to unpickle means a damaged file)
-                raise ValueError(f"{run_dir / name} is damaged and cannot be loaded ({type(err).__name__}); "
-                                 "rerun that run with --no-resume, or leave it out with --only") from err
+            load_checkpoint(run_dir / name)  # raises ValueError naming a damaged file
 
 
 def _finished_copy(run_dir: Path) -> bool:
