@@ -169,7 +169,7 @@ def _dynamics_env(spec: OfflineSpec, hp: dict):
                             rollout_length=hp["rollout_length"])
     return gym.make_vec(f"eor/{prefix}Model-v0", num_envs=spec.num_rollouts, dataset_id=spec.dataset_id,
                         model_path=spec.model_path, rollout_length=hp["rollout_length"], penalty=hp["penalty"],
-                        penalty_coef=1.0 if hp["penalty_coef"] is None else hp["penalty_coef"])
+                        penalty_coef=hp["penalty_coef"])
 
 
 def _agent(spec: OfflineSpec, hp: dict, obs_dim: int, act_dim: int, device: str):

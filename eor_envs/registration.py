@@ -53,7 +53,7 @@ def _register_learned_models() -> None:
             id=f"eor/{prefix}Model-v0",
             entry_point="eor_envs.learned.env:make_model_env",
             vector_entry_point="eor_envs.learned.env:make_model_vector_env",
-            kwargs={"task": task, "rollout_length": 5, "penalty": None, "penalty_coef": 1.0},
+            kwargs={"task": task, "rollout_length": 5, "penalty": None, "penalty_coef": None},
         )
 
 

@@ -152,3 +152,19 @@ def test_single_env_np_random_is_the_one_episodes_draw_from(env_id):
 def test_rollout_envs_refuse_a_render_mode(env_id):
     with pytest.raises(ValueError, match="do not render"):
         make(env_id, render_mode="rgb_array")
+
+
+@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("dtype", [np.bool_, np.str_, np.complex128])
+def test_non_real_actions_are_refused_by_name(env_id, dtype):
+    """NumPy's casts would read bools as 0/1, numeric strings as numbers and drop imaginary parts: an
+    agent's bug that becomes a quiet wrong trajectory. Single and vector envs name the dtype instead."""
+    env, vec = make(env_id), make_vec(env_id, 2)
+    env.reset(seed=0)
+    vec.reset(seed=0)
+    shape = env.action_space.shape
+    with pytest.raises(ValueError, match="actions must be real numbers, got dtype"):
+        env.step(np.ones(shape).astype(dtype))
+    with pytest.raises(ValueError, match="actions must be real numbers"):
+        vec.step(np.ones((2, *shape)).astype(dtype))
+    vec.step(np.zeros((2, *shape), dtype=np.float32))  # the refused step changed nothing

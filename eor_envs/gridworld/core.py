@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..rollout import real_array
+
 STATE_DIM = 2
 ACTION_DIM = 2
 
@@ -53,7 +55,7 @@ DEFAULT_PARAMS = GridWorldParams()
 
 
 def _validate(x, name: str, dim: int, num: int | None) -> np.ndarray:
-    a = np.asarray(x, dtype=np.float64)
+    a = real_array(x, name).astype(np.float64, copy=False)
     if a.ndim != 2 or a.shape[1] != dim or (num is not None and a.shape[0] != num):
         raise ValueError(f"{name} must have shape [{num if num is not None else 'n'}, {dim}], got {a.shape}")
     if not np.isfinite(a).all():

@@ -13,7 +13,16 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .core import DEFAULT_PARAMS, GridWorldParams, optimal_actions, reward, sample_starts, step, validate_states
+from .core import (
+    DEFAULT_PARAMS,
+    GridWorldParams,
+    optimal_actions,
+    reward,
+    sample_starts,
+    step,
+    validate_actions,
+    validate_states,
+)
 
 # obs [n, 2] -> actions [n, 2], or (actions [n, 2], bonus [n]) for a soft value (see policy_value)
 Policy = Callable[[np.ndarray], "np.ndarray | tuple[np.ndarray, np.ndarray]"]
@@ -58,7 +67,7 @@ def policy_q_value(policy: Policy, states, actions, params: GridWorldParams = DE
     """Q^pi(s, a) = R(s) + gamma V^pi(s + clip(a)). states, actions: [n, 2] -> [n]."""
     gamma = params.gamma if gamma is None else gamma
     s = validate_states(states)
-    a = np.asarray(actions, dtype=np.float64)
+    a = validate_actions(actions, len(s))
     return reward(s, params) + gamma * policy_value(policy, step(s, a, params), params, gamma, tail_tol, samples)
 
 

@@ -26,7 +26,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from ..rollout import check_count
+from ..rollout import check_count, real_array
 from .ensemble import GaussianEnsemble, InferenceForward
 from .penalties import get_penalty
 
@@ -37,11 +37,15 @@ class LearnedModelDynamics:
     """Batched k-step dynamics of a learned ensemble (see the module docstring for one step)."""
 
     def __init__(self, model: GaussianEnsemble, termination_fn: Callable[[np.ndarray], np.ndarray],
-                 penalty: str | None = None, penalty_coef: float = 1.0, dtype: str = "float32",
+                 penalty: str | None = None, penalty_coef: float | None = None, dtype: str = "float32",
                  observe_fn: Callable[[np.ndarray, np.ndarray, int], np.ndarray] | None = None,
                  chunk_size: int = 4096, deterministic: bool = False):
         if dtype not in DTYPES:
             raise ValueError(f"dtype must be one of {sorted(DTYPES)}, got {dtype!r}")
+        if penalty is None and penalty_coef is not None:  # it would be silently ignored: a MOPO run without MOPO
+            raise ValueError(f"penalty_coef={penalty_coef!r} has no effect without a penalty: name one "
+                             "(penalty='mopo' or 'disagreement') or leave penalty_coef unset")
+        penalty_coef = 1.0 if penalty_coef is None else penalty_coef  # lambda = 1 when a penalty is named
         if (isinstance(penalty_coef, bool) or not isinstance(penalty_coef, int | float | np.integer | np.floating)
                 or not np.isfinite(penalty_coef) or penalty_coef < 0):  # a negative one would reward uncertainty
             raise ValueError(f"penalty_coef must be a finite number >= 0, got {penalty_coef!r}")
@@ -68,7 +72,7 @@ class LearnedModelDynamics:
         self.single_action_space = gym.spaces.Box(-1.0, 1.0, shape=(self.act_dim,), dtype=np.float32)
 
     def validate_actions(self, actions, num: int) -> np.ndarray:
-        a = np.asarray(actions, dtype=np.float64)
+        a = real_array(actions, "actions").astype(np.float64, copy=False)
         if a.shape != (num, self.act_dim):
             raise ValueError(f"actions must have shape [{num}, {self.act_dim}], got {a.shape}")
         if not np.isfinite(a).all():
@@ -80,7 +84,7 @@ class LearnedModelDynamics:
         `{"qpos", "qvel"}` (observed with the task), so that oracle and model envs share start states."""
         key = next((k for k in ("observations", "states") if k in options), None)
         if key is not None:
-            obs = np.asarray(options.pop(key), dtype=np.float64)
+            obs = real_array(options.pop(key), key).astype(np.float64, copy=False)
         elif "qpos" in options and "qvel" in options and self.observe_fn is not None:
             obs = self.observe_fn(options.pop("qpos"), options.pop("qvel"), num)  # checks their shapes, finiteness
         elif ("qpos" in options) != ("qvel" in options):

@@ -24,7 +24,7 @@ def shipped_model_path(dataset_id: str) -> Path:
 
 def make_model_vector_env(num_envs: int = 1, task: str | TaskSpec | None = None, dataset_id: str | None = None,
                           model_path: str | os.PathLike | None = None, rollout_length: int = 5,
-                          penalty: str | None = None, penalty_coef: float = 1.0, dtype: str = "float32",
+                          penalty: str | None = None, penalty_coef: float | None = None, dtype: str = "float32",
                           chunk_size: int = 4096, deterministic: bool = False,
                           starts: StartStates | None = None) -> TruncatedRolloutVectorEnv:
     """## Description
@@ -62,7 +62,8 @@ def make_model_vector_env(num_envs: int = 1, task: str | TaskSpec | None = None,
     `num_envs`; `task` ("hopper", ... ; fixed by the registered id); `dataset_id` (default: the
     one the model was trained on); `model_path` (default: the shipped model of `dataset_id`);
     `rollout_length` k (default 5); `penalty` (None, "mopo", "disagreement" or a registered name);
-    `penalty_coef` lambda (default 1.0); `dtype` ("float32" or "bfloat16" matmuls);
+    `penalty_coef` lambda (default 1.0 when a penalty is named; refused without one); `dtype`
+    ("float32" or "bfloat16" matmuls);
     `chunk_size` (rows per forward pass); `deterministic` (average of the elites' means instead of
     sampling: a diagnostic mode, `info["elite"]` is then -1); `starts` (a start-state sampler of
     observations, e.g. `ArrayStarts(obs)`, instead of the dataset's). A model is refused with a

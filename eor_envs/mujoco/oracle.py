@@ -30,7 +30,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
-from ..rollout import ArrayStarts, SingleRolloutEnv, StartStates, TruncatedRolloutVectorEnv, check_count
+from ..rollout import ArrayStarts, SingleRolloutEnv, StartStates, TruncatedRolloutVectorEnv, check_count, real_array
 from .starts import V5ResetStarts, dataset_start_states
 from .tasks import TaskSpec, get_task, task_from_dataset_id
 
@@ -104,12 +104,9 @@ class MujocoOracleDynamics:
         """[num, act_dim] actions, finite. float32 input stays float32 (v5 computes the control cost in
         the action's dtype); anything else becomes float64. Out-of-range actions are not clipped
         here: MuJoCo clamps the control to ctrlrange, the control cost uses the action as given (v5)."""
-        a = np.asarray(actions)
+        a = real_array(actions, "actions")
         if a.dtype != np.float32:
-            try:
-                a = a.astype(np.float64)
-            except (TypeError, ValueError) as err:
-                raise ValueError(f"actions must be numeric, got dtype {a.dtype}") from err
+            a = a.astype(np.float64)
         if a.ndim != 2 or a.shape != (num, self.task.act_dim):
             raise ValueError(f"{self.task.gym_id} actions must have shape [{num}, {self.task.act_dim}], got {a.shape}")
         if not np.isfinite(a).all():

@@ -187,6 +187,7 @@ def test_bad_arguments_raise_value_errors(dataset, tiny_model):
     for kwargs, words in (({"penalty": "mopo", "penalty_coef": -5.0}, "penalty_coef must be a finite number >= 0"),
                           ({"penalty": "mopo", "penalty_coef": "a"}, "penalty_coef must be a finite number >= 0"),
                           ({"penalty": "mopo", "penalty_coef": True}, "penalty_coef must be a finite number >= 0"),
+                          ({"penalty_coef": 2.0}, "penalty_coef=2.0 has no effect without a penalty"),
                           ({"deterministic": "no"}, "deterministic must be True or False"),
                           ({"chunk_size": 2.5}, "chunk_size must be an integer >= 1, got float"),
                           ({"num_envs": True}, "num_envs must be an integer >= 1, got bool")):

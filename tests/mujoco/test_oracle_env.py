@@ -89,7 +89,7 @@ def test_truncated_after_k_and_done_envs_stay_done():
     (np.zeros(3), r"shape \[4, 3\]"),
     (np.array([[np.nan, 0, 0]] * 4), "finite"),
     (np.array([[0, np.inf, 0]] * 4), "finite"),
-    (np.array([["a", "b", "c"]] * 4), "numeric"),
+    (np.array([["a", "b", "c"]] * 4), "real numbers, got dtype <U1"),
 ])
 def test_bad_actions_raise(bad, match):
     env = make_oracle_vector_env(4, "hopper", num_threads=1)
