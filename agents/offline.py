@@ -16,7 +16,8 @@ r = 1) and reaches the dynamics only through the registered envs (`eor/<Task>Mod
 would. Table 6's fixed values apply (50,000 rollouts per epoch, 5-epoch buffer, lr 3e-4, batch
 256); its 3,000 epochs of 1,000 updates are a GPU-day per run, so the default here is 50 epochs and
 every result must state its budget. Departures: MOPO's and MBPO's per-dataset k and lambda (MOPO's
-own tables) are not built in (k = 5 and lambda = 1 everywhere unless given); random datasets, absent
+own tables) are not built in, nor the Oracle's (table 1's Oracle is MOPO with the true dynamics): k = 5,
+r = 0.05 and lambda = 1 everywhere unless given; random datasets, absent
 from table 5, use RAVL's most common setting there (N = 10, eta = 1, k = 5, r = 0.05).
 
 A run lives in `<out>/<run_name>/` (spec.json, metrics.csv, checkpoint.pt, policy.pt) and resumes

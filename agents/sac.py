@@ -17,6 +17,11 @@ Diversity term (An et al. 2021), at the buffer actions a:
 added to the critic loss with weight eta. Actor: maximise min_j Q_j(s, a~pi) - alpha log pi.
 Alpha is tuned to the target entropy (-act_dim by default), or fixed (`auto_alpha=False`).
 Defaults follow the paper's table 6.
+
+Departures from CORL's edac.py (which the paper's appendix D names as its base), kept because every archived
+run used them: one update runs critic -> actor -> alpha (SAC's usual order; CORL's EDAC runs alpha -> actor ->
+critic, saying the reverse order "gives better results"), so the actor's loss sees this step's critic and the
+target uses the alpha of the previous step. The initialisation differs too (see `agents.common.networks`).
 """
 
 from __future__ import annotations

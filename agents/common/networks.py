@@ -61,7 +61,8 @@ class CriticEnsemble(nn.Module):
         super().__init__()
         self.num_critics = num_critics
         self.net = ensemble_mlp(obs_dim + act_dim, 1, hidden, layers, num_critics)
-        # As EDAC/CORL: small final layer so initial Q-values are near 0 across the ensemble.
+        # EDAC/CORL's small final layer, so initial Q-values are near 0 across the ensemble. Only this part of
+        # CORL's init: hidden biases keep PyTorch's default (CORL sets 0.1), and the actor's heads too.
         last = self.net[-1]
         nn.init.uniform_(last.weight, -3e-3, 3e-3)
         nn.init.uniform_(last.bias, -3e-3, 3e-3)
