@@ -25,7 +25,7 @@ from .common.seeding import limit_threads, seed_everything
 from .gridworld_diagnostics import GridWorldDiagnostics
 from .mbpo import MBPO, MBPOConfig
 from .oracle_patch import OraclePatch
-from .sac import SAC, SACConfig
+from .sac import SAC, SACConfig, corl_options
 
 ENV_IDS = {10: "eor/GridWorldRollout-v0", 5: "eor/GridWorldRolloutK5-v0"}
 AGENTS = ("sac", "oracle", "ravl")
@@ -57,6 +57,7 @@ class GridRunSpec:
     goal: tuple[float, float] = (4.0, 8.0)
     bf16: bool = False  # bf16 autocast of the networks' forward passes
     manual_grad: bool = False  # SACConfig(manual_critic_grad=True): the same losses, hand-derived gradients
+    corl: bool = False  # CORL's EDAC details: SACConfig(update_order="alpha-first", corl_init=True)
 
     def __post_init__(self):
         if self.agent not in AGENTS:
@@ -97,6 +98,8 @@ class GridRunSpec:
             tags.append(("_bf16", " bf16"))
         if self.manual_grad:
             tags.append(("_mg", " manual grad"))
+        if self.corl:
+            tags.append(("_corl", " CORL order+init"))
         # Not varied by the study so far, but they change training: a run that varies them needs its own dir.
         if self.layers != _DEFAULTS["layers"]:
             tags.append((f"_L{self.layers}", f" {self.layers} layers"))
@@ -145,7 +148,8 @@ def sac_config_for(spec: GridRunSpec, device: str = "cpu") -> SACConfig:
     return SACConfig(obs_dim=2, act_dim=2, num_critics=spec.num_critics, eta=spec.eta, hidden=spec.hidden,
                      layers=spec.layers, lr=spec.lr, batch_size=spec.batch_size, target_entropy=spec.target_entropy,
                      init_alpha=1.0 if spec.alpha is None else spec.alpha, auto_alpha=spec.alpha is None,
-                     device=device, autocast_bf16=spec.bf16, manual_critic_grad=spec.manual_grad)
+                     device=device, autocast_bf16=spec.bf16, manual_critic_grad=spec.manual_grad,
+                     **corl_options(spec.corl))
 
 
 def run_gridworld(spec: GridRunSpec, out_dir: str | Path, device: str = "cpu", resume: bool = True,

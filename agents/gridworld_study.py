@@ -52,6 +52,9 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
               and N = 6, 8, 9 (seed 0); seeds 3-5 of N = 3 (then of N = 4) with eta = 0.01 and with eta = 0;
               then seeds 6-19 of N = 3 with eta = 0.01 and eta = 0, alternating; then (`grid_fill_specs`)
               every cell of N in {3, 4, 5, 7, 10} x eta in {0, 0.01, 0.1, 1, 10} not yet listed, to 3 seeds.
+  corl        CORL's EDAC details (update order alpha -> actor -> critic, its initialisation; `--corl`, tagged
+              _corl) on RAVL (N = 10, eta = 1) at k = 5 (30 epochs) and k = 10, SAC and the demo's RAVL (N = 3,
+              eta = 1) at k = 5, SAC at k = 10; seeds 0-2 (`corl_specs`), claimed before the seeds filled below.
   (last)      seeds 1, 2 of every goal-2,4, factors and entropy setting run with seed 0 alone (`seed_fill_specs`).
               (eta = 0.01 at N = 3 (3 seeds) and 4 at k = 5 are in ravl-sweep.) Then (`seed_fill_specs`) the
               missing seeds 0-2 of every ravl-sweep, alpha, retain and k10-sweep setting, seed 1 of each first.
@@ -161,10 +164,25 @@ def alpha_followup_specs(alpha: float = 0.1) -> list[tuple[str, GridRunSpec]]:
                                     *(replace(_SAC, k=10, epochs=50, alpha=alpha / 10, seed=sd) for sd in (1, 2)))]
 
 
+def corl_specs() -> list[tuple[str, GridRunSpec]]:
+    """(2026-12-20) A paper-fidelity review found two departures from CORL's EDAC, the paper's base (appendix D):
+    SAC's update order (critic -> actor -> alpha; CORL runs alpha -> actor -> critic, "which gives better
+    results") and the initialisation (CORL: hidden biases 0.1, near-zero actor heads, so the first policy is
+    tanh(N(0, 1)) everywhere). Every archived run used ours. Do CORL's details change the open findings: RAVL
+    (N = 10, eta = 1) never leaving mu0 at k = 5 and k = 10, the demo's RAVL (N = 3) and SAC collapsing at k = 5,
+    SAC learning at k = 10 in 1 of 3 seeds at width 64? Seed 0 of each, then seeds 1, 2 (~40 min per seed on a
+    free core)."""
+    settings = [replace(_RAVL, num_critics=10, epochs=30), replace(K10, num_critics=10), _SAC, _RAVL,
+                replace(_SAC, k=10, epochs=50)]
+    return [("corl", replace(s, corl=True, seed=seed)) for seed in (0, 1, 2) for s in settings]
+
+
 def study_specs() -> list[tuple[str, GridRunSpec]]:
     """(group, spec) in run order: the settings as they were planned, then the seeds that give each 3."""
     out = planned_specs()
     out += seed_fill_specs(out, MORE_SEEDS, seed_major=False)
+    # A new question before more seeds of answered ones (the runs below were still pending when it was added).
+    out += corl_specs()
     out += seed_fill_specs(out, THREE_SEEDS)
     # `--preset paper`'s RAVL at k = 10 stayed at mu0 for 150 epochs in seed 0 (2026-12-18): its seeds 1, 2, last
     # (~2.5 h each alone on 2 cores: `--jobs 1 --threads 2 --only 'ravl_k10_N10_eta1_w256_*'`).

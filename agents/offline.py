@@ -76,6 +76,7 @@ class OfflineSpec:
     # SACConfig(manual_critic_grad=True): the same losses with hand-derived gradients (~1.4-1.5x faster updates at
     # N = 10, width 256; agents/common/critic_grads.py). Off by default: the runs in docs/ used autograd.
     manual_grad: bool = False
+    corl: bool = False  # CORL's EDAC details: SACConfig(update_order="alpha-first", corl_init=True)
 
     def __post_init__(self):
         from eor_envs.data.ids import parse_dataset_id
@@ -94,8 +95,9 @@ class OfflineSpec:
             raise ValueError(f"penalty_coef (MOPO's lambda) applies to mopo only, not {self.algo}")
         if self.model_path is not None and self.algo not in ("ravl", "mopo", "mbpo"):
             raise ValueError(f"model_path applies to the learned-model algorithms, not {self.algo}")
-        if (self.num_critics is not None or self.eta is not None or self.manual_grad) and self.algo == "bc":
-            raise ValueError("bc has no critics: num_critics, eta and manual_grad do not apply")
+        critic_settings = (self.num_critics is not None, self.eta is not None, self.manual_grad, self.corl)
+        if any(critic_settings) and self.algo == "bc":
+            raise ValueError("bc has no critics: num_critics, eta, manual_grad and corl do not apply")
         ints = ("epochs", "updates_per_epoch", "num_rollouts", "hidden", "buffer_retain_epochs", "eval_every",
                 "eval_episodes", "checkpoint_every", "probe_horizon")
         bad = [f for f in ints if getattr(self, f) < 1] + (["probe_starts"] if self.probe_starts < 0 else [])
@@ -148,7 +150,7 @@ class OfflineSpec:
             v = getattr(self, f.name)
             if f.name in _RUN_TAGS and v != getattr(default, f.name):
                 name += f"_{_RUN_TAGS[f.name]}{Path(v).stem if f.name == 'model_path' else v}"
-        return name + ("_mg" if self.manual_grad else "")
+        return name + ("_mg" if self.manual_grad else "") + ("_corl" if self.corl else "")
 
 
 # Settings that name a run (what differs from the defaults), with their tags.
@@ -177,9 +179,11 @@ def _agent(spec: OfflineSpec, hp: dict, obs_dim: int, act_dim: int, device: str)
     if spec.algo == "bc":
         from .bc import BC, BCConfig
         return BC(BCConfig(obs_dim=obs_dim, act_dim=act_dim, hidden=spec.hidden, device=device), seed=spec.seed)
-    from .sac import SAC, SACConfig
+    from .sac import SAC, SACConfig, corl_options
     return SAC(SACConfig(obs_dim=obs_dim, act_dim=act_dim, num_critics=hp["num_critics"], eta=hp["eta"],
-                         hidden=spec.hidden, device=device, manual_critic_grad=spec.manual_grad), seed=spec.seed)
+                         hidden=spec.hidden, device=device, manual_critic_grad=spec.manual_grad,
+                         **corl_options(spec.corl)),
+               seed=spec.seed)
 
 
 def _check_resumable(run_dir: Path, spec: OfflineSpec) -> None:

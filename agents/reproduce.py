@@ -59,7 +59,8 @@ def preset_spec(preset: str, agent: str, k: int, seed: int = 0, **overrides) -> 
 def build_specs(args) -> list[GridRunSpec]:
     p = PRESETS[args.preset]
     common = {"hidden": args.hidden or None, "epochs": args.epochs or None, "num_rollouts": args.rollouts or None,
-              "updates_per_epoch": args.updates or None, "manual_grad": args.manual_grad or None}
+              "updates_per_epoch": args.updates or None, "manual_grad": args.manual_grad or None,
+              "corl": args.corl or None}
     ravl = {"num_critics": args.ravl_critics or None, "eta": args.ravl_eta}
     return [preset_spec(args.preset, agent, k, seed, **common, **(ravl if agent == "ravl" else {}))
             for k in ((args.k,) if args.k else p["ks"]) for agent in args.agents.split(",")
@@ -239,7 +240,7 @@ def _finished_in(args) -> Path | None:
 
 
 _STUDY_FIXES = ("seeds", "epochs", "k", "hidden", "rollouts", "updates", "ravl_critics", "ravl_eta", "manual_grad",
-                "no_resume")
+                "corl", "no_resume")
 
 
 def run_study(args) -> int:

@@ -18,10 +18,12 @@ added to the critic loss with weight eta. Actor: maximise min_j Q_j(s, a~pi) - a
 Alpha is tuned to the target entropy (-act_dim by default), or fixed (`auto_alpha=False`).
 Defaults follow the paper's table 6.
 
-Departures from CORL's edac.py (which the paper's appendix D names as its base), kept because every archived
-run used them: one update runs critic -> actor -> alpha (SAC's usual order; CORL's EDAC runs alpha -> actor ->
-critic, saying the reverse order "gives better results"), so the actor's loss sees this step's critic and the
-target uses the alpha of the previous step. The initialisation differs too (see `agents.common.networks`).
+Departures from CORL's edac.py (which the paper's appendix D names as its base), the defaults because the
+archived runs used them: one update runs critic -> actor -> alpha (SAC's usual order; CORL's EDAC runs alpha ->
+actor -> critic, saying the reverse order "gives better results"), so the actor's loss sees this step's critic
+and the target uses the alpha of the previous step; and only CORL's critic head init is kept (hidden biases
+0.1 and near-zero actor heads are not). `update_order="alpha-first"` and `corl_init=True` give CORL's (one
+policy sample serves the alpha and actor losses in either order, where CORL draws two).
 """
 
 from __future__ import annotations
@@ -38,6 +40,8 @@ from eor_envs.hardware import warn_if_bf16_emulated
 
 from .common.critic_grads import critic_loss_backward, min_critic_action_grad
 from .common.networks import CriticEnsemble, TanhGaussianActor
+
+UPDATE_ORDERS = ("critic-first", "alpha-first")
 
 
 @dataclass(frozen=True)
@@ -62,8 +66,15 @@ class SACConfig:
     # width matmuls), and the actor's through the min critic alone (1 member's backward instead of N). Equal to
     # autograd's to rounding, not bit for bit, so opt-in: the archived runs used autograd.
     manual_critic_grad: bool = False
+    # CORL's EDAC (the paper's base, appendix D) where it differs: "alpha-first" runs alpha -> actor -> critic in
+    # an update instead of SAC's critic -> actor -> alpha; corl_init sets hidden biases to 0.1 and the actor's
+    # heads to U(-1e-3, 1e-3) (initial policy tanh(N(0, 1)) everywhere). The archived runs used the defaults.
+    update_order: str = "critic-first"
+    corl_init: bool = False
 
     def __post_init__(self):
+        if self.update_order not in UPDATE_ORDERS:
+            raise ValueError(f"update_order must be one of {UPDATE_ORDERS}, got {self.update_order!r}")
         if self.obs_dim < 1 or self.act_dim < 1:
             raise ValueError(f"obs_dim and act_dim must be >= 1, got {self.obs_dim}, {self.act_dim}")
         if self.num_critics < 1:
@@ -82,6 +93,11 @@ class SACConfig:
     @property
     def entropy_target(self) -> float:
         return -float(self.act_dim) if self.target_entropy is None else float(self.target_entropy)
+
+
+def corl_options(corl: bool) -> dict:
+    """The SACConfig fields of CORL's EDAC details (a run's `corl` flag, tagged `_corl`), on or off."""
+    return {"update_order": "alpha-first" if corl else "critic-first", "corl_init": bool(corl)}
 
 
 def diversity_term(grads: torch.Tensor) -> torch.Tensor:
@@ -113,8 +129,10 @@ class SAC:
         if c.autocast_bf16:
             warn_if_bf16_emulated(self.device, "SACConfig(autocast_bf16=True)")
         torch.manual_seed(seed)  # network initialisation
-        self.actor = TanhGaussianActor(c.obs_dim, c.act_dim, c.hidden, c.layers, c.max_action).to(self.device)
-        self.critic = CriticEnsemble(c.obs_dim, c.act_dim, c.num_critics, c.hidden, c.layers).to(self.device)
+        self.actor = TanhGaussianActor(c.obs_dim, c.act_dim, c.hidden, c.layers, c.max_action,
+                                       corl_init=c.corl_init).to(self.device)
+        self.critic = CriticEnsemble(c.obs_dim, c.act_dim, c.num_critics, c.hidden, c.layers,
+                                     corl_init=c.corl_init).to(self.device)
         self.target_critic = copy.deepcopy(self.critic).requires_grad_(False)
         self.log_alpha = torch.tensor(float(np.log(c.init_alpha)), device=self.device, requires_grad=True)
         # fused Adam: one kernel per step instead of ~10 small ops per parameter (the 3 x 64 grid-world
@@ -164,12 +182,11 @@ class SAC:
         critic_loss.backward()
         return td, div, q
 
-    def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
+    def critic_step(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor,
+                                                                    torch.Tensor]:
+        """Critic: sum over members of the mean squared TD error, plus eta * diversity; (target, td, div, q [N, B])."""
         c = self.config
-        batch = {k: v.to(self.device) for k, v in batch.items()}
         target = self.critic_target(batch)
-
-        # Critic: sum over members of the mean squared TD error, plus eta * diversity.
         if c.manual_critic_grad and c.eta > 0:
             self.critic_opt.zero_grad(set_to_none=True)
             q, td, div = critic_loss_backward(self.critic, batch["obs"], batch["act"], target, c.eta,
@@ -177,32 +194,57 @@ class SAC:
         else:
             td, div, q = self._critic_loss_autograd(batch, target)
         self.critic_opt.step()
+        return target, td, div, q
 
+    def policy_sample(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(a ~ pi(.|s) [B, A], log pi(a|s) [B]) with gradients: what the actor and alpha losses share."""
+        with self._autocast():
+            return self.actor(obs, generator=self.generator)
 
-        # Actor: maximise min_j Q_j(s, a) - alpha log pi(a|s), a ~ pi(.|s). The critic is frozen for this
-        # pass, so the backward computes no critic weight gradients (they would be thrown away).
+    def actor_step(self, obs: torch.Tensor, act_pi: torch.Tensor, logp: torch.Tensor) -> torch.Tensor:
+        """Actor: maximise min_j Q_j(s, a) - alpha log pi(a|s) at a = act_pi. The critic is frozen for this
+        pass, so the backward computes no critic weight gradients (they would be thrown away)."""
+        c = self.config
         self.critic.requires_grad_(False)
         with self._autocast():
-            act_pi, logp = self.actor(batch["obs"], generator=self.generator)
             if c.manual_critic_grad:  # the gradient through the min critic alone; same loss and gradient
-                q_min, grad_a = min_critic_action_grad(self.critic, batch["obs"], act_pi.detach())
+                q_min, grad_a = min_critic_action_grad(self.critic, obs, act_pi.detach())
                 actor_loss = (self.alpha.detach() * logp - q_min).mean()
                 surrogate = (self.alpha.detach() * logp - (grad_a * act_pi).sum(-1)).mean()
             else:
-                q_pi = self.critic(batch["obs"], act_pi).float()
+                q_pi = self.critic(obs, act_pi).float()
                 actor_loss = surrogate = (self.alpha.detach() * logp.float() - q_pi.min(dim=0).values).mean()
         self.actor_opt.zero_grad(set_to_none=True)
         surrogate.backward()
         self.actor_opt.step()
         self.critic.requires_grad_(True)
+        return actor_loss
 
-        # Temperature: drive the policy entropy towards the target (the loss is logged when alpha is fixed).
-        logp_d = logp.detach().float()
+    def alpha_step(self, logp_d: torch.Tensor) -> torch.Tensor:
+        """Temperature: drive the policy entropy towards the target (the loss is logged when alpha is fixed)."""
+        c = self.config
         alpha_loss = -(self.log_alpha * (logp_d + c.entropy_target)).mean()
         if c.auto_alpha:
             self.alpha_opt.zero_grad(set_to_none=True)
             alpha_loss.backward()
             self.alpha_opt.step()
+        return alpha_loss
+
+    def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
+        c = self.config
+        batch = {k: v.to(self.device) for k, v in batch.items()}
+        if c.update_order == "alpha-first":  # CORL's EDAC: the actor sees the new alpha, the target the new actor
+            act_pi, logp = self.policy_sample(batch["obs"])
+            logp_d = logp.detach().float()
+            alpha_loss = self.alpha_step(logp_d)
+            actor_loss = self.actor_step(batch["obs"], act_pi, logp)
+            target, td, div, q = self.critic_step(batch)
+        else:  # SAC's order; the actor's loss sees this step's critic
+            target, td, div, q = self.critic_step(batch)
+            act_pi, logp = self.policy_sample(batch["obs"])
+            logp_d = logp.detach().float()
+            actor_loss = self.actor_step(batch["obs"], act_pi, logp)
+            alpha_loss = self.alpha_step(logp_d)
 
         with torch.no_grad():
             torch._foreach_lerp_(self._target_params, self._critic_params, c.tau)

@@ -39,6 +39,10 @@ def add_parser(subparsers, command: str) -> None:
     p.add_argument("--manual-grad", action="store_true",
                    help="hand-derived critic and actor gradients: the same losses, ~1.4-1.5x faster updates at N = 10 "
                         "(agents/common/critic_grads.py; equal to autograd's to rounding, not bit for bit)")
+    p.add_argument("--corl", action="store_true",
+                   help="CORL's EDAC details (the paper's base, appendix D): an update runs alpha -> actor -> critic "
+                        "instead of SAC's critic -> actor -> alpha, hidden biases start at 0.1 and the actor's heads "
+                        "near 0 (SACConfig(update_order='alpha-first', corl_init=True)); runs are tagged _corl")
     p.add_argument("--penalty-coef", type=float, default=None, help="MOPO's lambda (mopo only)")
     p.add_argument("--model-path", default=None, help="a learned model file instead of the shipped one")
     p.add_argument("--eval-every", type=int, default=5, help="evaluate on the real env every this many epochs")
@@ -114,7 +118,7 @@ def _run(args) -> int:
                              updates_per_epoch=args.updates, num_rollouts=args.rollouts, rollout_length=args.k,
                              real_ratio=args.real_ratio, num_critics=args.critics, eta=args.eta,
                              penalty_coef=args.penalty_coef, model_path=args.model_path,
-                             manual_grad=args.manual_grad,
+                             manual_grad=args.manual_grad, corl=args.corl,
                              eval_every=args.eval_every, eval_episodes=args.eval_episodes,
                              **({} if args.probe_starts is None else {"probe_starts": args.probe_starts}))
                  for s in args.seeds]

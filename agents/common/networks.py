@@ -57,10 +57,14 @@ def ensemble_mlp(in_dim: int, out_dim: int, hidden: int, layers: int, ensemble_s
 class CriticEnsemble(nn.Module):
     """N Q-functions Q_i(s, a). forward(obs [B, o], act [B, a] or [N, B, a]) -> [N, B]."""
 
-    def __init__(self, obs_dim: int, act_dim: int, num_critics: int, hidden: int = 256, layers: int = 3):
+    def __init__(self, obs_dim: int, act_dim: int, num_critics: int, hidden: int = 256, layers: int = 3,
+                 corl_init: bool = False):
         super().__init__()
         self.num_critics = num_critics
         self.net = ensemble_mlp(obs_dim + act_dim, 1, hidden, layers, num_critics)
+        if corl_init:  # CORL's EDAC: hidden biases 0.1
+            for layer in self.net[:-1:2]:
+                nn.init.constant_(layer.bias, 0.1)
         # EDAC/CORL's small final layer, so initial Q-values are near 0 across the ensemble. Only this part of
         # CORL's init: hidden biases keep PyTorch's default (CORL sets 0.1), and the actor's heads too.
         last = self.net[-1]
@@ -80,7 +84,7 @@ class TanhGaussianActor(nn.Module):
     LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 
     def __init__(self, obs_dim: int, act_dim: int, hidden: int = 256, layers: int = 3,
-                 max_action: float = 1.0):
+                 max_action: float = 1.0, corl_init: bool = False):
         super().__init__()
         self.obs_dim, self.act_dim, self.hidden, self.layers = obs_dim, act_dim, hidden, layers
         self.max_action = float(max_action)
@@ -92,6 +96,12 @@ class TanhGaussianActor(nn.Module):
         self.trunk = nn.Sequential(*mods)
         self.mu = nn.Linear(d, act_dim)
         self.log_std = nn.Linear(d, act_dim)
+        if corl_init:  # CORL's EDAC: hidden biases 0.1; heads ~0, so mu ~ 0 and std ~ 1 at every state
+            for layer in self.trunk[::2]:
+                nn.init.constant_(layer.bias, 0.1)
+            for head in (self.mu, self.log_std):
+                nn.init.uniform_(head.weight, -1e-3, 1e-3)
+                nn.init.uniform_(head.bias, -1e-3, 1e-3)
 
     def forward(self, obs: torch.Tensor, deterministic: bool = False, need_log_prob: bool = True,
                 generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor | None]:

@@ -88,6 +88,7 @@ def test_defaults_follow_the_papers_tables():
     ({"algo": "oracle", "model_path": "m.pt"}, "learned-model"),
     ({"algo": "bc", "num_critics": 3}, "no critics"),
     ({"algo": "bc", "manual_grad": True}, "no critics.*manual_grad"),
+    ({"algo": "bc", "corl": True}, "no critics.*corl"),
     ({"epochs": 0}, "epochs"),
     ({"probe_starts": -1}, "probe_starts"),
     ({"probe_horizon": 0}, "probe_horizon"),
@@ -114,6 +115,9 @@ def test_run_names_tag_what_differs_from_the_defaults():
     assert fast.run_name == "edac_hopper-medium-v0_s0_mg"
     from agents.offline import _agent
     assert _agent(fast, fast.hyperparameters(), 11, 3, "cpu").config.manual_critic_grad
+    corl = OfflineSpec("ravl", "eor/hopper/medium-v0", corl=True)
+    assert corl.run_name == "ravl_hopper-medium-v0_s0_corl"
+    assert _agent(corl, corl.hyperparameters(), 11, 3, "cpu").config.update_order == "alpha-first"
 
 
 def test_a_setting_given_at_its_default_is_the_default_run():
@@ -158,7 +162,7 @@ def test_cli_trains_and_reports_or_names_the_problem(dataset, tmp_path, capsys):
     assert main(["train", "bc", "--dataset", DATASET_ID, "--k", "2", "--out", str(tmp_path)]) == 2
     assert "model-free" in capsys.readouterr().err
     assert main(["train", "bc", "--dataset", DATASET_ID, "--manual-grad", "--out", str(tmp_path)]) == 2
-    assert "manual_grad do not apply" in capsys.readouterr().err
+    assert "manual_grad and corl do not apply" in capsys.readouterr().err
 
 
 def test_true_values_discount_exactly():

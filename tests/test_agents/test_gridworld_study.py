@@ -31,7 +31,7 @@ def test_every_study_run_has_its_own_directory_and_group():
     names = [s.run_name for _, s in specs]
     assert len(names) == len(set(names))
     assert {g for g, _ in specs} == {"main-k5", "goal-2,4", "k10", "ravl-sweep", "entropy", "factors",
-                                       "alpha", "retain", "paper", "k10-sweep"}
+                                       "alpha", "retain", "paper", "k10-sweep", "corl"}
     for group, spec in specs:
         assert group_of(spec.run_name) == group
     assert all(group_of(replace(s, seed=0).run_name) == "main-k5" for s in MAIN)  # the demo's runs
@@ -52,10 +52,11 @@ def test_every_study_setting_has_3_seeds():
 
 
 def test_the_added_seeds_come_last_seed_1_of_every_setting_first():
-    from agents.gridworld_study import MORE_SEEDS, THREE_SEEDS, planned_specs, seed_fill_specs
+    from agents.gridworld_study import MORE_SEEDS, THREE_SEEDS, corl_specs, planned_specs, seed_fill_specs
 
     base = planned_specs()
     base += seed_fill_specs(base, MORE_SEEDS, seed_major=False)
+    base += corl_specs()  # a new question, claimed before the filled seeds of answered ones
     added = seed_fill_specs(base, THREE_SEEDS)
     assert added and study_specs()[:len(base) + len(added)] == base + added
     seeds = [s.seed for _, s in added]
@@ -91,6 +92,20 @@ def test_manual_grad_runs_are_named_and_configured_apart():
     plain, = build_specs(build_parser(argv[:-1]).parse_args(argv[:-1]))
     assert spec.run_name == plain.run_name + "_mg" and replace(spec, manual_grad=False) == plain
     assert sac_config_for(spec).manual_critic_grad and not sac_config_for(plain).manual_critic_grad
+
+
+def test_corl_runs_are_named_and_configured_apart():
+    from agents.gridworld import sac_config_for
+
+    argv = ["reproduce", "gridworld", "--agents", "ravl", "--corl"]
+    spec, = build_specs(build_parser(argv).parse_args(argv))
+    plain, = build_specs(build_parser(argv[:-1]).parse_args(argv[:-1]))
+    assert spec.run_name == plain.run_name + "_corl" and replace(spec, corl=False) == plain
+    assert ("_corl", " CORL order+init") in spec.variant_tags()
+    cfg, plain_cfg = sac_config_for(spec), sac_config_for(plain)
+    assert (cfg.update_order, cfg.corl_init) == ("alpha-first", True)
+    assert (plain_cfg.update_order, plain_cfg.corl_init) == ("critic-first", False)
+    assert GridRunSpec.from_json(json.loads(json.dumps(asdict(spec)))) == spec
 
 
 def test_fixed_alpha_runs_are_named_and_configured_apart():

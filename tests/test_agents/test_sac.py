@@ -177,3 +177,43 @@ def test_a_state_saved_on_another_device_type_loads_deterministically():
     obs = np.zeros((4, 2))
     np.testing.assert_array_equal(b.act(obs, deterministic=False), c.act(obs, deterministic=False))
     np.testing.assert_array_equal(b.act(obs), a.act(obs))  # the weights came across
+
+
+def test_alpha_first_runs_corl_order_and_differs_from_sac_order():
+    """update_order="alpha-first" is CORL's EDAC step: alpha, then the actor (with the new alpha), then the critic
+    (its target from the new actor). The same steps called by hand in that order give the same networks; SAC's
+    order from the same start gives others."""
+    import copy
+
+    batch = _batch()
+    agent = SAC(_cfg(num_critics=3, eta=1.0, update_order="alpha-first"), seed=0)
+    by_hand, sac_order = copy.deepcopy(agent), copy.deepcopy(agent)
+    agent.update(batch)
+    act, logp = by_hand.policy_sample(batch["obs"])
+    alpha_before = float(by_hand.alpha)
+    by_hand.alpha_step(logp.detach().float())
+    assert float(by_hand.alpha) != alpha_before  # the actor below sees this step's alpha
+    by_hand.actor_step(batch["obs"], act, logp)
+    by_hand.critic_step(batch)
+    sac_order.critic_step(batch)
+    act, logp = sac_order.policy_sample(batch["obs"])
+    sac_order.actor_step(batch["obs"], act, logp)
+    sac_order.alpha_step(logp.detach().float())
+    for name, p in agent.critic.state_dict().items():
+        torch.testing.assert_close(p, by_hand.critic.state_dict()[name], rtol=0, atol=0)
+    torch.testing.assert_close(agent.log_alpha, by_hand.log_alpha, rtol=0, atol=0)
+    assert not all(torch.equal(p, sac_order.critic.state_dict()[n]) for n, p in agent.critic.state_dict().items())
+    with pytest.raises(ValueError, match="update_order must be one of"):
+        _cfg(update_order="actor-first")
+
+
+def test_corl_init_starts_from_a_zero_mean_unit_std_policy_and_0_1_hidden_biases():
+    corl, plain = SAC(_cfg(num_critics=3, corl_init=True), seed=0), SAC(_cfg(num_critics=3), seed=0)
+    obs = torch.randn(500, 2, generator=torch.Generator().manual_seed(1))
+    for agent, close in ((corl, True), (plain, False)):
+        h = agent.actor.trunk(obs)
+        mu, log_std = agent.actor.mu(h), agent.actor.log_std(h)
+        assert (mu.abs().max() < 0.01 and log_std.abs().max() < 0.01) == close
+        hidden_biases = [m.bias for m in agent.critic.net[:-1:2]] + [m.bias for m in agent.actor.trunk[::2]]
+        assert all(torch.all(b == 0.1) for b in hidden_biases) == close
+        assert agent.critic.net[-1].weight.abs().max() <= 3e-3  # CORL's critic head: in both
