@@ -24,7 +24,12 @@ from .ids import (
 )
 from .transitions import episodes_to_transitions, load_transitions, open_dataset
 
-os.environ.setdefault("MINARI_DATASETS_PATH", str(shipped_dir()))
+# So that `minari.load_dataset("eor/...")` finds eor's datasets. This redirects Minari from ~/.minari/datasets for
+# the whole process (any eor module that reads datasets imports this package): set MINARI_DATASETS_PATH yourself
+# to keep your own root (`eor datasets build` writes eor's datasets there). Empty counts as unset, as in
+# `dataset_root`, where Minari itself would fail on "".
+if not os.environ.get("MINARI_DATASETS_PATH"):
+    os.environ["MINARI_DATASETS_PATH"] = str(shipped_dir())
 
 __all__ = [
     "DATASET_IDS", "GRIDWORLD_IDS", "MUJOCO_IDS", "MUJOCO_TASKS", "collection_env_id", "dataset_path",

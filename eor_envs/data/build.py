@@ -42,7 +42,14 @@ from .transitions import MAIN_FILE, episodes_to_transitions, write_cache
 TMP_PREFIX = ".build-"
 AUTHOR, EMAIL = "eor project", "eor@users.noreply.github.com"
 CODE_PERMALINK = "eor_envs/data (eor project, this checkout)"
-REQUIREMENTS = ["gymnasium==1.4.0", "mujoco==4.0.1", "minari==0.5.4"]
+REQUIREMENTS = ["gymnasium==1.4.0", "mujoco==4.0.1", "minari==0.5.4"]  # the MuJoCo sets' Hopper-v5 etc.
+# The grid world's env is eor's own (`recover_environment` imports eor_envs.gridworld) and needs no mujoco.
+GRID_REQUIREMENTS = ["gymnasium==1.4.0", "minari==0.5.4", "eor>=0.1.0"]
+
+
+def dataset_requirements(env_id: str) -> list[str]:
+    """Minari's `requirements` metadata: what `recover_environment` checks is installed for this env."""
+    return list(GRID_REQUIREMENTS if env_id.startswith("eor/") else REQUIREMENTS)
 
 
 @dataclass(frozen=True)
@@ -146,7 +153,7 @@ def write_minari(recipe: Recipe, episodes: list[Episode], tmp_root: Path, refere
             author=AUTHOR, author_email=EMAIL, code_permalink=CODE_PERMALINK,
             ref_min_score=ref_min, ref_max_score=ref_max,
             num_episodes_average_score=reference_episodes(recipe.dataset_id),
-            description=recipe.description, requirements=REQUIREMENTS)
+            description=recipe.description, requirements=dataset_requirements(recipe.env_id))
     env.close()
     return obs_dtype, act_dtype
 

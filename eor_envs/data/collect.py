@@ -52,7 +52,8 @@ class Episode:
             "rewards": np.asarray(self.rewards, dtype=np.float64),
             "terminations": np.asarray(self.terminations, dtype=bool),
             "truncations": np.asarray(self.truncations, dtype=bool),
-            "infos": {k: np.asarray(v, dtype=np.float64) for k, v in self.infos.items()} or None,
+            # {} when an env stores no infos (the grid world): Minari's EpisodeData.infos is a dict, never None
+            "infos": {k: np.asarray(v, dtype=np.float64) for k, v in self.infos.items()},
         }
 
     def __len__(self) -> int:

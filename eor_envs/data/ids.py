@@ -50,9 +50,14 @@ def recipes_dir() -> Path:
 
 
 def dataset_root() -> Path:
-    """Root that built datasets are read from and written to: `$MINARI_DATASETS_PATH`, else `<project>/datasets`."""
+    """Root that built datasets are read from and written to: `$MINARI_DATASETS_PATH` (unset or empty:
+    `<project>/datasets`); NotADirectoryError naming the variable when it points at something else."""
     env = os.environ.get("MINARI_DATASETS_PATH")
-    return Path(env) if env else shipped_dir()
+    root = Path(env) if env else shipped_dir()
+    if root.exists() and not root.is_dir():
+        raise NotADirectoryError(f"MINARI_DATASETS_PATH={env} is not a directory: point it at a dataset root "
+                                 "(a directory, created if missing) or unset it for eor's own")
+    return root
 
 
 def parse_dataset_id(dataset_id: str) -> tuple[str, str]:

@@ -15,8 +15,16 @@ from eor_envs.data.reference import reference_scores
 from eor_envs.gridworld import OPTIMAL_RETURN, RANDOM_RETURN, reward
 
 
-def test_root_is_the_env_var(minari_datasets_path):
+def test_root_is_the_env_var(minari_datasets_path, monkeypatch, tmp_path):
+    from eor_envs.data import shipped_dir
+
     assert dataset_root() == minari_datasets_path
+    monkeypatch.setenv("MINARI_DATASETS_PATH", "")  # empty counts as unset, as eor_envs.data's default does
+    assert dataset_root() == shipped_dir()
+    (tmp_path / "a_file").write_text("x")
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "a_file"))
+    with pytest.raises(NotADirectoryError, match="MINARI_DATASETS_PATH=.*a_file is not a directory"):
+        dataset_root()
 
 
 def test_gridworld_build_loads_with_minari_and_has_reference_scores(grid_recipe):
@@ -29,6 +37,8 @@ def test_gridworld_build_loads_with_minari_and_has_reference_scores(grid_recipe)
     assert meta["num_episodes_average_score"] == 1_000_000  # the exact-dynamics constants' Monte Carlo count
     assert ds.total_steps == 300 and ds.total_episodes == 10
     assert meta["algorithm_name"] == "test-policy" and "eval_env_spec" in meta
+    assert "mujoco" not in " ".join(meta["requirements"]) and any(r.startswith("eor") for r in meta["requirements"])
+    assert ds[0].infos == {} and "infos=dict" in repr(ds[0])  # Minari's EpisodeData.infos is a dict, never None
     returns = np.array([ep.rewards.sum() for ep in ds.iterate_episodes()])
     np.testing.assert_allclose(minari.get_normalized_score(ds, returns),
                                (returns - RANDOM_RETURN) / (OPTIMAL_RETURN - RANDOM_RETURN))
@@ -55,6 +65,7 @@ def test_mujoco_layout_carries_the_full_state(hopper_recipe):
     ds = minari.load_dataset(hopper_recipe.dataset_id)
     assert minari.get_normalized_score(ds, np.array([1000.0])) == pytest.approx(1.0)
     assert ds.storage.metadata["num_episodes_average_score"] == 100  # selection.json's reference_episodes
+    assert any(r.startswith("mujoco==") for r in ds.storage.metadata["requirements"])
     task = get_task("hopper")
     for ep in ds.iterate_episodes():
         T = len(ep.actions)
