@@ -34,6 +34,9 @@ class Finding:
     verdict: str  # the verdict the claim is about (one of study_verdicts.VERDICTS)
     claim: str  # all | none | count
     quoted: tuple[int, int] | None = None  # (k, n) of a count claim: the README says "k of n seeds"
+    # Which implementation the row speaks of: eor's SAC update order and init (the default), or CORL's (`--corl`
+    # runs, the study's `corl` group). A rule never pools the two.
+    corl: bool = False
 
     def __post_init__(self):
         if self.verdict not in VERDICTS or self.claim not in CLAIMS:
@@ -138,7 +141,7 @@ def finding_counts(root: Path, findings: tuple[Finding, ...] = FINDINGS) -> list
     settings = [(GridRunSpec.from_json(r["_spec"]), r) for r in setting_rows(root)]
     out = []
     for f in findings:
-        hits = [r for spec, r in settings if f.match(spec)]
+        hits = [r for spec, r in settings if f.match(spec) and spec.corl == f.corl]
         n = sum(r["n"] for r in hits)
         counts = {v: sum(r[f"_{v}"] for r in hits) for v in VERDICTS}
         k = counts[f.verdict]
@@ -151,12 +154,14 @@ def findings_table(root: Path, findings: tuple[Finding, ...] = FINDINGS) -> str:
     """The markdown table of `finding_counts`."""
     head = ("row | runs | settings | seeds | " + " | ".join(VERDICTS) + " | the README says | holds")
     md = ("Counts are seeds of the archived runs each row's rule matches (agents/study_findings.py); verdicts "
-          "as in `--verdicts`.\n\n| " + head + " |\n|" + "---|" * (len(VERDICTS) + 6) + "\n")
+          "as in `--verdicts`. Rows marked CORL are of `--corl` runs (CORL's EDAC update order and init); the "
+          "others never include them.\n\n| " + head + " |\n|" + "---|" * (len(VERDICTS) + 6) + "\n")
     for c in finding_counts(root, findings):
         f = c["finding"]
         says = {"all": f"{f.verdict} in every seed", "none": f"{f.verdict} in no seed",
                 "count": f"{f.verdict} in {f.quoted[0]} of {f.quoted[1]} seeds" if f.quoted else ""}[f.claim]
-        cells = [f.key, f.runs, str(c["settings"]), str(c["n"]), *(str(c[v]) for v in VERDICTS), says,
+        runs = f.runs + (" [CORL]" if f.corl else "")
+        cells = [f.key, runs, str(c["settings"]), str(c["n"]), *(str(c[v]) for v in VERDICTS), says,
                  "yes" if c["holds"] else "**no**"]
         md += "| " + " | ".join(cells) + " |\n"
     return md

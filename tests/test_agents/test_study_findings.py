@@ -50,6 +50,17 @@ def test_rules_pool_seeds_across_settings_and_judge_each_claim(tmp_path):
     assert rows["x"][2:8] == ["2", "3", "1", "3", "0", "1"]  # settings, seeds, learned, bounded, over, both
 
 
+def test_corl_runs_are_counted_only_by_corl_rows(tmp_path):
+    _write_run(tmp_path, "ours", 0, [0, 0], [5, 6], [1, 1])
+    _write_run(tmp_path, "corl", 0, [10, 99], [50, 90], [-20, -5], corl=True)  # learns
+    ravl = lambda s: s.agent == "ravl"  # noqa: E731
+    findings = (Finding("x", "RAVL never learns", ravl, "learned", "none"),
+                Finding("y", "RAVL learns", ravl, "learned", "all", corl=True))
+    counts = {c["finding"].key: c for c in finding_counts(tmp_path, findings)}
+    assert counts["x"]["n"] == 1 and counts["x"]["holds"] and counts["y"]["n"] == 1 and counts["y"]["holds"]
+    assert _rows(findings_table(tmp_path, findings))["y"][1] == "RAVL learns [CORL]"
+
+
 def test_a_finding_with_an_unknown_verdict_or_claim_or_a_bad_quote_is_refused():
     with pytest.raises(ValueError, match="finding q: verdict must be one of"):
         Finding("q", "x", lambda s: True, "diverged", "all")
