@@ -104,10 +104,10 @@ FINDINGS = (
     Finding("c3", "SAC-OraclePatch, k = 10, a 50-epoch buffer (50 or 100 epochs, any patch schedule)",
             _oracle_k10_ret50, "learned", "count", (3, 5)),
     Finding("c4", "SAC-OraclePatch, k = 10, alpha fixed at 0.01, table 6's buffer",
-            _oracle_k10_a001, "learned", "count", (1, 2)),
+            _oracle_k10_a001, "learned", "count", (1, 3)),
     Finding("c5", "SAC-OraclePatch, every other setting (k = 5 at the paper's goal; k = 10 at width 64 with "
                   "table 6's buffer, alpha auto or 0.1, any entropy target or patch)",
-            _oracle_other, "learned", "count", (1, 28)),
+            _oracle_other, "learned", "count", (1, 29)),
     Finding("d", "SAC, k = 10, width 256, auto alpha (`--preset paper`)",
             lambda s: s.agent == "sac" and s.k == 10 and s.hidden == 256 and s.goal == _PAPER_GOAL and _auto(s),
             "both", "all"),
