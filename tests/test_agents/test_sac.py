@@ -190,9 +190,9 @@ def test_alpha_first_runs_corl_order_and_differs_from_sac_order():
     by_hand, sac_order = copy.deepcopy(agent), copy.deepcopy(agent)
     agent.update(batch)
     act, logp = by_hand.policy_sample(batch["obs"])
-    alpha_before = float(by_hand.alpha)
+    alpha_before = float(by_hand.alpha.detach())
     by_hand.alpha_step(logp.detach().float())
-    assert float(by_hand.alpha) != alpha_before  # the actor below sees this step's alpha
+    assert float(by_hand.alpha.detach()) != alpha_before  # the actor below sees this step's alpha
     by_hand.actor_step(batch["obs"], act, logp)
     by_hand.critic_step(batch)
     sac_order.critic_step(batch)
