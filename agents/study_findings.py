@@ -107,7 +107,7 @@ FINDINGS = (
             _oracle_k10_a001, "learned", "count", (1, 3)),
     Finding("c5", "SAC-OraclePatch, every other setting (k = 5 at the paper's goal; k = 10 at width 64 with "
                   "table 6's buffer, alpha auto or 0.1, any entropy target or patch)",
-            _oracle_other, "learned", "count", (1, 29)),
+            _oracle_other, "learned", "count", (1, 30)),
     Finding("d", "SAC, k = 10, width 256, auto alpha (`--preset paper`)",
             lambda s: s.agent == "sac" and s.k == 10 and s.hidden == 256 and s.goal == _PAPER_GOAL and _auto(s),
             "both", "all"),
@@ -132,6 +132,18 @@ FINDINGS = (
             lambda s: _k10_n3(s) and s.eta == 0.01, "learned", "count", (10, 20)),
     Finding("k", "the same with eta = 0 (SAC-N with 3 critics)",
             lambda s: _k10_n3(s) and s.eta == 0.0, "learned", "count", (8, 20)),
+    # CORL's EDAC update order and init (the corl group): does either open finding depend on eor's departures?
+    Finding("l", "RAVL (N = 10, eta = 1), the paper's goal, k = 5 and 10, auto alpha",
+            lambda s: s.agent == "ravl" and s.num_critics == 10 and s.eta == 1.0 and s.goal == _PAPER_GOAL
+            and _auto(s), "learned", "none", corl=True),
+    Finding("l1", "the same runs", lambda s: s.agent == "ravl" and s.num_critics == 10 and s.eta == 1.0
+            and s.goal == _PAPER_GOAL and _auto(s), "bounded", "all", corl=True),
+    Finding("m", "SAC and RAVL (N = 3, eta = 1), k = 5, the paper's goal, auto alpha",
+            lambda s: s.k == 5 and s.num_critics in (2, 3) and s.goal == _PAPER_GOAL and _auto(s),
+            "overestimating", "all", corl=True),
+    Finding("n", "SAC, k = 10, width 64, auto alpha",
+            lambda s: s.agent == "sac" and s.k == 10 and s.hidden == 64 and _auto(s), "learned", "count", (1, 3),
+            corl=True),
 )
 
 
