@@ -8,9 +8,8 @@ Presets (every number below is a default of the command and printed into the out
          SAC-OraclePatch vs RAVL (N=3, eta=1). Measured ~9, ~10 and ~12 CPU-s per epoch: ~13 min
          on 2 free cores (two lanes: RAVL | SAC then OraclePatch); proportionally longer on a busy machine.
   paper  the paper's stated setting k = 10 (`eor/GridWorldRollout-v0`), table 6's 50,000 rollouts
-         per epoch, width 256, and the k = 5 variant beside it; 3 seeds, 150 epochs (the paper's section 5.2
-         puts SAC's collapse after epoch 160: ask for `--epochs 300` to go past it; SAC seeds 1 and 2 were
-         continued to 300 and stayed bounded, docs/gridworld_study.md). Hours on a CPU: measured
+         per epoch, width 256, and the k = 5 variant beside it; 3 seeds, 150 epochs (section 5.2 puts SAC's
+         collapse after epoch 160: `--epochs 300` goes past it, docs/gridworld_study.md). Hours on a CPU: measured
          ~1.3 h per SAC run (150 epochs, one free core); SAC-OraclePatch ~2-3x that, RAVL (N=10) ~5.8 h
          beside another run and ~2.5 h alone with --jobs 1 --threads 2 (60 s per epoch on 2 free cores).
   study  every setting of the study (`agents.gridworld_study`), shared between --jobs workers (and

@@ -8,6 +8,7 @@ from eor_envs.cli import count, nonnegative
 
 from . import reproduce
 from .gridworld import AGENTS
+from .train_cli import CORL_HELP
 
 
 def _agents(text: str) -> str:
@@ -45,10 +46,7 @@ def add_parser(subparsers, command: str) -> None:
     p.add_argument("--manual-grad", action="store_true",
                    help="hand-derived critic and actor gradients (SACConfig(manual_critic_grad=True)): the same "
                         "losses, 1.05-1.15x faster updates at width 64, ~1.25x at width 256; runs are tagged _mg")
-    p.add_argument("--corl", action="store_true",
-                   help="CORL's EDAC details (the paper's base, appendix D): an update runs alpha -> actor -> critic "
-                        "instead of SAC's critic -> actor -> alpha, hidden biases start at 0.1 and the actor's heads "
-                        "near 0 (SACConfig(update_order='alpha-first', corl_init=True)); runs are tagged _corl")
+    p.add_argument("--corl", action="store_true", help=CORL_HELP)
     p.add_argument("--out", default="runs/gridworld")
     p.add_argument("--no-resume", action="store_true")
     p.add_argument("--summarize", action="store_true", help="only print the table of every run under --out")

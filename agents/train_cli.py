@@ -20,6 +20,10 @@ import sys
 
 from eor_envs.cli import count, seed
 
+# `--corl` of `eor train` and `eor reproduce gridworld` (agents.sac.corl_options)
+CORL_HELP = ("CORL's EDAC details (the paper's base, appendix D): an update runs alpha -> actor -> critic instead of "
+             "SAC's critic -> actor -> alpha, hidden biases start at 0.1 and the actor's heads near 0 "
+             "(SACConfig(update_order='alpha-first', corl_init=True)); runs are tagged _corl")
 
 def add_parser(subparsers, command: str) -> None:
     from .offline import ALGOS
@@ -39,10 +43,7 @@ def add_parser(subparsers, command: str) -> None:
     p.add_argument("--manual-grad", action="store_true",
                    help="hand-derived critic and actor gradients: the same losses, ~1.4-1.5x faster updates at N = 10 "
                         "(agents/common/critic_grads.py; equal to autograd's to rounding, not bit for bit)")
-    p.add_argument("--corl", action="store_true",
-                   help="CORL's EDAC details (the paper's base, appendix D): an update runs alpha -> actor -> critic "
-                        "instead of SAC's critic -> actor -> alpha, hidden biases start at 0.1 and the actor's heads "
-                        "near 0 (SACConfig(update_order='alpha-first', corl_init=True)); runs are tagged _corl")
+    p.add_argument("--corl", action="store_true", help=CORL_HELP)
     p.add_argument("--penalty-coef", type=float, default=None, help="MOPO's lambda (mopo only)")
     p.add_argument("--model-path", default=None, help="a learned model file instead of the shipped one")
     p.add_argument("--eval-every", type=int, default=5, help="evaluate on the real env every this many epochs")
