@@ -106,16 +106,17 @@ def check_seed(seed) -> None:
                          f"{seed!r} (per-env seeds need vectorization_mode='sync')")
 
 
-def real_array(value, name: str) -> np.ndarray:
-    """`value` as an array of real numbers (int or float dtype), else ValueError naming `name`: NumPy's casts
-    would silently read bools as 0/1 and numeric strings as numbers, and drop the imaginary part of complex."""
+def real_array(value, name: str, dtype=None) -> np.ndarray:
+    """`value` as an array of real numbers (int or float dtype; cast to `dtype` when given), else ValueError naming
+    `name`: NumPy's casts would silently read bools as 0/1 and numeric strings as numbers, and drop the imaginary
+    part of complex."""
     try:
         a = np.asarray(value)
     except ValueError as err:  # a ragged nested list
         raise ValueError(f"{name} must be a rectangular array of numbers: {err}") from None
     if a.dtype.kind not in "iuf":
         raise ValueError(f"{name} must be real numbers, got dtype {a.dtype}")
-    return a
+    return a if dtype is None else a.astype(dtype, copy=False)
 
 
 def check_count(value, name: str, minimum: int = 1, maximum: int | None = None) -> int:

@@ -55,7 +55,7 @@ DEFAULT_PARAMS = GridWorldParams()
 
 
 def _validate(x, name: str, dim: int, num: int | None) -> np.ndarray:
-    a = real_array(x, name).astype(np.float64, copy=False)
+    a = real_array(x, name, np.float64)
     if a.ndim != 2 or a.shape[1] != dim or (num is not None and a.shape[0] != num):
         raise ValueError(f"{name} must have shape [{num if num is not None else 'n'}, {dim}], got {a.shape}")
     if not np.isfinite(a).all():

@@ -72,7 +72,7 @@ class LearnedModelDynamics:
         self.single_action_space = gym.spaces.Box(-1.0, 1.0, shape=(self.act_dim,), dtype=np.float32)
 
     def validate_actions(self, actions, num: int) -> np.ndarray:
-        a = real_array(actions, "actions").astype(np.float64, copy=False)
+        a = real_array(actions, "actions", np.float64)
         if a.shape != (num, self.act_dim):
             raise ValueError(f"actions must have shape [{num}, {self.act_dim}], got {a.shape}")
         if not np.isfinite(a).all():
@@ -84,7 +84,7 @@ class LearnedModelDynamics:
         `{"qpos", "qvel"}` (observed with the task), so that oracle and model envs share start states."""
         key = next((k for k in ("observations", "states") if k in options), None)
         if key is not None:
-            obs = real_array(options.pop(key), key).astype(np.float64, copy=False)
+            obs = real_array(options.pop(key), key, np.float64)
         elif "qpos" in options and "qvel" in options and self.observe_fn is not None:
             obs = self.observe_fn(options.pop("qpos"), options.pop("qvel"), num)  # checks their shapes, finiteness
         elif ("qpos" in options) != ("qvel" in options):

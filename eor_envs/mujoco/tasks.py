@@ -76,8 +76,8 @@ class TaskSpec:
     def check_state(self, qpos, qvel, num: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(qpos, qvel) as float64 after checking them: finite, qpos [num, nq] (root x included), qvel [num, nv]
         (one batch size); else ValueError naming the array. The oracle's and the model env's reset options."""
-        qpos = real_array(qpos, "qpos").astype(np.float64, copy=False)
-        qvel = real_array(qvel, "qvel").astype(np.float64, copy=False)
+        qpos = real_array(qpos, "qpos", np.float64)
+        qvel = real_array(qvel, "qvel", np.float64)
         n = "n" if num is None else num
         if qpos.ndim != 2 or qpos.shape[1] != self.nq or (num is not None and len(qpos) != num):
             raise ValueError(f"{self.gym_id} qpos must have shape [{n}, {self.nq}] (root x included), got {qpos.shape}")
