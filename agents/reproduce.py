@@ -325,7 +325,7 @@ def reproduce_gridworld(args) -> int:
     if args.pending:
         from .study_runner import pending_report
 
-        print(pending_report(out, args.only, _finished_in(args)))
+        print(pending_report(out, args.only, _finished_in(args), threads=args.threads, jobs=args.jobs))
         return 0
     if args.plot:
         dirs = [Path(d) for d in args.plot]
@@ -390,10 +390,10 @@ def write_report(runs: list[dict], out: Path) -> int:
     text = ("# eor reproduce gridworld: results\n\nColumns: normalized score of the final deterministic policy "
             "(100 = optimal, 0 = random); mean Q at buffer inputs (final, and max over training); Q error = "
             "min_j Q_j(s', pi(s')) - Q^pi(s', pi(s')) at edge-of-reach / other buffer next states (last "
-            "diagnostic at which the buffer held such states; n/a: never); share of buffer next states that "
-            "are edge-of-reach (final); share of buffer "
-            "transitions patched (OraclePatch, mean over epochs); mean final state of the evaluation "
-            "episodes (goal (4, 8) unless a section names another).\n\n" + "\n".join(report))
+            "diagnostic at which the buffer held such states; n/a: never; OraclePatch's critic values there "
+            "enter no target, since they are patched); share of buffer next states that are edge-of-reach "
+            "(final); share of buffer transitions patched (OraclePatch, mean over epochs); mean final state of "
+            "the evaluation episodes (goal (4, 8) unless a section names another).\n\n" + "\n".join(report))
     atomic_write_bytes(out / "results.md", text.encode())
     print("\n" + text)
     print(f"Figures: {', '.join(sorted(p.name for p in out.glob('figure*.png')))} in {out}/")

@@ -50,11 +50,13 @@ def run_worker(out: str | Path, device: str = "cpu", only: Sequence[str] = (),
     return done
 
 
-def pending_report(out: str | Path, only: Sequence[str] = (), finished_in: str | Path | None = None) -> str:
+def pending_report(out: str | Path, only: Sequence[str] = (), finished_in: str | Path | None = None,
+                   threads: int = 1, jobs: int = 2) -> str:
     """The study runs a worker would still train (those matching `only`, see `select`; runs finished in
     `finished_in` excluded, as `run_worker` skips them), in the order it claims them: what a session
     starting workers is about to spend its cores on (`--pending`). A run the archive holds only part of is
-    listed with the archive's epochs: an archive keeps no checkpoint, so the run starts over."""
+    listed with the archive's epochs: an archive keeps no checkpoint, so the run starts over. The time estimate
+    is for `jobs` workers of `threads` torch threads each (`estimate_line`)."""
     out, specs = Path(out), select(study_specs(), only)
     rows, archived, left = [], 0, {}
     for group, spec in specs:
@@ -76,7 +78,7 @@ def pending_report(out: str | Path, only: Sequence[str] = (), finished_in: str |
     where = f"{out}/" + (f" or archived in {finished_in}/" if finished_in is not None else "")
     head = f"{len(rows)} of {total} study runs not finished under {where} (claim order; epochs done/total):"
     tail = [f"({archived} finished in the archive {finished_in}/ are not listed)"] if archived else []
-    tail += [estimate_line(left, finished_in)] if finished_in is not None and left else []
+    tail += [estimate_line(left, finished_in, threads, jobs)] if finished_in is not None and left else []
     return "\n".join([head, *rows, *tail]) if rows else f"all {total} study runs under {where} are finished"
 
 
@@ -86,16 +88,31 @@ def _cost_keys(spec: GridRunSpec) -> tuple[tuple, tuple]:
     return rough + (spec.k, spec.buffer_retain_epochs, spec.soft_patch, spec.bf16), rough
 
 
-def epoch_seconds(archive: Path) -> dict[tuple, float]:
-    """Median wall seconds per epoch of the archived runs, under both of `_cost_keys` (the median over runs
-    of each run's median epoch; wall_s is cumulative and restarts at a resume, so only rises count)."""
+def run_threads(record: dict) -> int | None:
+    """The torch threads a run's epochs were all computed with, from its spec.json (`computed_with`, or the
+    one `threads` of a file from before it); None when they were several or the run was not on the CPU. A
+    file with neither predates the setting, when every run used one thread (`run_gridworld`'s default)."""
+    starts = record.get("computed_with") or [{"device": record.get("device", "cpu"),
+                                              "threads": record.get("threads", 1)}]
+    kinds = {(s.get("device"), s.get("threads")) for s in starts}
+    return next(iter(kinds))[1] if len(kinds) == 1 and next(iter(kinds))[0] == "cpu" else None
+
+
+def epoch_seconds(archive: Path, threads: int = 1) -> dict[tuple, float]:
+    """Median wall seconds per epoch of the archived runs computed with `threads` torch threads on the CPU,
+    under both of `_cost_keys` (the median over runs of each run's median epoch; wall_s is cumulative and
+    restarts at a resume, so only rises count). Runs with another thread count are left out: it sets an epoch's
+    time (--preset paper's RAVL: 60 s at 2 threads alone on 2 cores, ~140 s at 1 beside a second worker)."""
     per_key: dict[tuple, list[float]] = {}
     for d in sorted(archive.iterdir()) if archive.is_dir() else ():
         try:
-            spec = GridRunSpec.from_json(read_json(d / "spec.json"))
+            record = read_json(d / "spec.json")
+            spec = GridRunSpec.from_json(record)
+            if run_threads(record) != threads:
+                continue
             with open(d / "metrics.csv", newline="") as f:
                 wall = [float(r["wall_s"]) for r in csv.DictReader(f)]
-        except (OSError, KeyError, ValueError, TypeError):
+        except (OSError, KeyError, ValueError, TypeError, AttributeError):
             continue  # not a run with timings: nothing to learn from it
         steps = [b - a for a, b in zip([0.0, *wall[:-1]], wall, strict=True) if b > a]
         for key in _cost_keys(spec) if steps else ():
@@ -103,9 +120,10 @@ def epoch_seconds(archive: Path) -> dict[tuple, float]:
     return {key: statistics.median(v) for key, v in per_key.items()}
 
 
-def estimate_line(left: dict[GridRunSpec, int], archive: str | Path) -> str:
-    """How long the pending runs' epochs left (`left`) take on one core, from like archived runs' times."""
-    seconds = epoch_seconds(Path(archive))
+def estimate_line(left: dict[GridRunSpec, int], archive: str | Path, threads: int = 1, jobs: int = 2) -> str:
+    """How long the pending runs' epochs left (`left`) take one after another, and at least with `jobs`
+    workers, at `threads` torch threads per run, from like archived runs computed with as many threads."""
+    seconds = epoch_seconds(Path(archive), threads)
     known, unknown, longest = 0.0, 0, 0.0
     for spec, epochs in left.items():
         close, rough = _cost_keys(spec)
@@ -114,10 +132,12 @@ def estimate_line(left: dict[GridRunSpec, int], archive: str | Path) -> str:
         longest = max(longest, epochs * per_epoch if per_epoch is not None else 0.0)
         unknown += per_epoch is None
     if not known:
-        return (f"(no time estimate: no archived run in {archive}/ is like these)" if unknown
+        return (f"(no time estimate: no archived run in {archive}/ made with {threads} thread(s) is like "
+                f"these)" if unknown
                 else "(no epochs left to train: the runs only need their final files written)")
     note = f"; {unknown} run(s) with no like archived run not counted" if unknown else ""
-    # two workers cannot finish before the longest single run does
-    return (f"(estimated {known / 3600:.1f} h of one-core work, at least {max(known / 2, longest) / 3600:.1f} h "
-            f"with 2 workers, from the per-epoch times of like runs in {archive}/, which depend on the host and "
-            f"its load{note})")
+    # several workers cannot finish before the longest single run does
+    work = "one-core work" if threads == 1 else f"work one run after another at {threads} threads"
+    return (f"(estimated {known / 3600:.1f} h of {work}, at least {max(known / jobs, longest) / 3600:.1f} h "
+            f"with {jobs} worker{'s' * (jobs != 1)}, from the per-epoch times of like runs in {archive}/ made "
+            f"with {threads} thread(s), which depend on the host and its load{note})")

@@ -324,3 +324,22 @@ def test_pending_estimates_the_time_left_from_like_archived_runs(tmp_path):
                                                                             tmp_path / "archive")
     assert estimate_line({other: 50}, tmp_path / "archive").startswith("(no time estimate")
 
+
+def test_pending_estimates_only_from_runs_made_with_the_same_threads(tmp_path):
+    """An archived run's epochs count for the thread count its spec.json records (none recorded: one
+    thread, the only setting before there was a record); a run resumed with another count counts for none."""
+    from agents.study_runner import estimate_line, run_threads
+
+    assert run_threads({}) == 1
+    assert run_threads({"device": "cpu", "threads": 2}) == 2
+    assert run_threads({"computed_with": [{"device": "cpu", "threads": 1}, {"device": "cpu", "threads": 2}]}) is None
+    assert run_threads({"computed_with": [{"device": "cuda", "threads": 1}]}) is None
+    spec = GridRunSpec(agent="sac", k=5, epochs=40)
+    like = tmp_path / "archive" / replace(spec, seed=7).run_name
+    like.mkdir(parents=True)
+    (like / "spec.json").write_text(json.dumps({**asdict(replace(spec, seed=7)), "device": "cpu", "threads": 2}))
+    (like / "metrics.csv").write_text("epoch,wall_s\n" + "".join(f"{e},{18.0 * e}\n" for e in range(1, 6)))
+    assert estimate_line({spec: 100}, tmp_path / "archive").startswith("(no time estimate: no archived run")
+    two = estimate_line({spec: 100, replace(spec, seed=8): 100}, tmp_path / "archive", threads=2, jobs=1)
+    assert two.startswith("(estimated 1.0 h of work one run after another at 2 threads, at least 1.0 h with 1 worker")
+
