@@ -5,7 +5,7 @@
 Presets (every number below is a default of the command and printed into the outputs):
   demo   k = 5 variant `eor/GridWorldRolloutK5-v0` (the goal's y = 8 lies outside the 5-step reach
          box), width 64, 50,000 rollouts and 1,000 updates per epoch, 40 epochs, 1 seed: SAC vs
-         SAC-OraclePatch vs RAVL (N=3, eta=1). Measured ~9, ~10 and ~12 CPU-s per epoch: ~13 min
+         SAC-OraclePatch vs RAVL (N=3, eta=1). Measured ~7-9, ~7-9 and ~10-13 CPU-s per epoch: 7-13 min
          on 2 free cores (two lanes: RAVL | SAC then OraclePatch); proportionally longer on a busy machine.
   paper  the paper's stated setting k = 10 (`eor/GridWorldRollout-v0`), table 6's 50,000 rollouts
          per epoch, width 256, and the k = 5 variant beside it; 3 seeds, 150 epochs (section 5.2 puts SAC's

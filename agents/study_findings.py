@@ -107,7 +107,7 @@ FINDINGS = (
             _oracle_k10_a001, "learned", "count", (1, 3)),
     Finding("c5", "SAC-OraclePatch, every other setting (k = 5 at the paper's goal; k = 10 at width 64 with "
                   "table 6's buffer, alpha auto or 0.1, any entropy target or patch)",
-            _oracle_other, "learned", "count", (1, 30)),
+            _oracle_other, "learned", "count", (1, 31)),
     Finding("d", "SAC, k = 10, width 256, auto alpha (`--preset paper`)",
             lambda s: s.agent == "sac" and s.k == 10 and s.hidden == 256 and s.goal == _PAPER_GOAL and _auto(s),
             "both", "all"),
@@ -176,4 +176,16 @@ def findings_table(root: Path, findings: tuple[Finding, ...] = FINDINGS) -> str:
         cells = [f.key, runs, str(c["settings"]), str(c["n"]), *(str(c[v]) for v in VERDICTS), says,
                  "yes" if c["holds"] else "**no**"]
         md += "| " + " | ".join(cells) + " |\n"
-    return md
+    done, planned = study_progress(root)
+    return md + (f"\nThe archive holds {done} of the {planned} runs of `--preset study`"
+                 + (f"; the other {planned - done} are listed by `eor reproduce gridworld --preset study --pending`."
+                    if done < planned else ": the study is complete.") + "\n")
+
+
+def study_progress(root: Path) -> tuple[int, int]:
+    """(finished runs under `root`, runs) of the study's list (agents.gridworld_study)."""
+    from .gridworld_study import study_specs
+    from .study_claims import is_archived
+
+    specs = study_specs()
+    return sum(is_archived(root, spec) for _, spec in specs), len(specs)

@@ -16,7 +16,6 @@ does the same at every evaluation. `eor train --plot RUN_DIR ... --figure F.png`
 from __future__ import annotations
 
 import argparse
-import sys
 
 from eor_envs.cli import count, seed
 
@@ -71,15 +70,13 @@ def _probe(args) -> int:
     from .offline_probe import format_probe, probe_run
 
     if args.probe_starts == 0:
-        print("eor train --probe: needs --probe-starts >= 1 (0 turns the probe off while training)", file=sys.stderr)
-        return 2
+        raise SystemExit("--probe: needs --probe-starts >= 1 (0 turns the probe off while training)")
     probes = []
     for run_dir in args.probe:
         try:
             probes.append(probe_run(run_dir, starts=1000 if args.probe_starts is None else args.probe_starts))
         except (ValueError, FileNotFoundError) as err:
-            print(f"eor train --probe: {err}", file=sys.stderr)
-            return 2
+            raise SystemExit(f"--probe: {err}") from None
         print(format_probe(probes[-1]), flush=True)
     if args.json:  # written only when every run was probed: no half-filled file
         atomic_write_json(args.json, probes, indent=1)
@@ -90,11 +87,9 @@ def _run(args) -> int:
     from .offline import OfflineSpec, final_scores, train_offline
 
     if args.json and not args.probe:
-        print("eor train: --json goes with --probe (it writes the probes)", file=sys.stderr)
-        return 2
+        raise SystemExit("--json goes with --probe (it writes the probes)")
     if args.probe and args.plot:
-        print("eor train: --probe and --plot are two views: give one", file=sys.stderr)
-        return 2
+        raise SystemExit("--probe and --plot are two views: give one")
     if args.probe:
         return _probe(args)
     if args.plot:
@@ -104,16 +99,12 @@ def _run(args) -> int:
             for run_dir in args.plot:
                 print(f"\n{run_dir}:\n{probe_table(run_dir)}")
         except FileNotFoundError as err:
-            print(f"eor train --plot: {err}", file=sys.stderr)
-            return 2
+            raise SystemExit(f"--plot: {err}") from None
         return 0
     if args.algo is None or args.dataset is None:
-        print("eor train: give an algorithm and --dataset (or --probe RUN_DIR)", file=sys.stderr)
-        return 2
+        raise SystemExit("give an algorithm and --dataset (or --probe RUN_DIR)")
     if len(set(args.seeds)) != len(args.seeds):
-        print(f"eor train: --seeds names a seed twice ({' '.join(map(str, args.seeds))}): one run dir each",
-              file=sys.stderr)
-        return 2
+        raise SystemExit(f"--seeds names a seed twice ({' '.join(map(str, args.seeds))}): one run dir each")
     try:
         specs = [OfflineSpec(algo=args.algo, dataset_id=args.dataset, seed=s, epochs=args.epochs,
                              updates_per_epoch=args.updates, num_rollouts=args.rollouts, rollout_length=args.k,
@@ -124,8 +115,7 @@ def _run(args) -> int:
                              **({} if args.probe_starts is None else {"probe_starts": args.probe_starts}))
                  for s in args.seeds]
     except ValueError as err:
-        print(f"eor train: {err}", file=sys.stderr)
-        return 2
+        raise SystemExit(str(err)) from None
     hp = ", ".join(f"{k} {v}" for k, v in specs[0].hyperparameters().items() if v is not None)
     print(f"eor train {args.algo} on {args.dataset} ({hp}): {args.epochs} epochs x "
           f"{args.updates} updates, seeds {args.seeds}, into {args.out}/")
@@ -135,8 +125,7 @@ def _run(args) -> int:
             run_dir = train_offline(spec, args.out, device=args.device, resume=not args.no_resume,
                                     threads=args.threads, show_progress=True)
         except (ValueError, FileNotFoundError) as err:
-            print(f"eor train: {err}", file=sys.stderr)
-            return 2
+            raise SystemExit(str(err)) from None
         scores = final_scores(run_dir)
         print(f"{run_dir}: final normalized score {scores[-1]:.1f} ({spec.eval_episodes} episodes)")
         dirs.append(run_dir)

@@ -107,7 +107,10 @@ def test_the_argument_types():
 
 def test_train_refuses_repeated_seeds_and_views_without_their_partner(tmp_path, capsys):
     base = ["train", "bc", "--dataset", "eor/hopper/random-v0", "--out", str(tmp_path / "runs")]
-    assert main([*base, "--seeds", "1", "1"]) == 2 and "names a seed twice" in capsys.readouterr().err
+    assert main([*base, "--seeds", "1", "1"]) == 2
+    assert "eor train: error: --seeds names a seed twice" in capsys.readouterr().err  # the README's form
+    assert main([*base, "--epochs", "0"]) == 2
+    assert "eor train: error: must be >= 1 (probe_starts >= 0): epochs" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main([*base, "--seeds", "-1"])
     assert "argument --seeds: must be >= 0, got -1" in capsys.readouterr().err

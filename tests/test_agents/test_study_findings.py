@@ -92,3 +92,23 @@ def test_every_readme_claim_holds_over_the_archive_and_its_table_is_current():
     assert ["--verdicts --findings"] == [s for s, _, _ in blocks(readme.read_text())]
     assert refresh(readme, ARCHIVE, check=True) == ([], 0), "run `make study-docs` after archiving runs"
     assert len(FINDINGS) == len({f.key for f in FINDINGS})
+
+
+def test_the_table_counts_the_study_runs_archived(tmp_path):
+    """The line under the table: finished study runs (history.pt and every epoch) of the study's list."""
+    from agents.gridworld_study import study_specs
+    from agents.study_findings import study_progress
+
+    specs = [spec for _, spec in study_specs()]
+    _write_run(tmp_path, "r1_s0", 0, [0, 0], [5, 6], [1, 1])  # not a study run's name: counted by no line
+    done = tmp_path / specs[0].run_name
+    done.mkdir()
+    (done / "history.pt").write_bytes(b"")
+    (done / "metrics.csv").write_text("epoch\n" + "".join(f"{e}\n" for e in range(1, specs[0].epochs + 1)))
+    part = tmp_path / specs[1].run_name  # one epoch short of its spec: not finished
+    part.mkdir()
+    (part / "history.pt").write_bytes(b"")
+    (part / "metrics.csv").write_text("epoch\n" + "".join(f"{e}\n" for e in range(1, specs[1].epochs)))
+    assert study_progress(tmp_path) == (1, len(specs))
+    assert (f"The archive holds 1 of the {len(specs)} runs of `--preset study`; the other {len(specs) - 1} are "
+            "listed by") in findings_table(tmp_path, FINDINGS[:1])
