@@ -135,3 +135,18 @@ def test_the_study_page_tables_match_the_archive():
     doc = REPO / "docs" / "gridworld_study.md"
     assert len(blocks(doc.read_text())) >= 3
     assert refresh(doc, ARCHIVE, check=True) == ([], 0), "run `make study-docs` (--drop-repeated) after archiving runs"
+
+
+def test_the_pages_archive_reading_example_runs_and_agrees_with_the_findings(monkeypatch, capsys):
+    """docs/gridworld_study.md's standard-library example over results/gridworld prints row j's counts."""
+    import re
+
+    from agents.study_findings import FINDINGS, finding_counts
+
+    text = (REPO / "docs" / "gridworld_study.md").read_text()
+    code = re.search(r"## Reading the archive yourself.*?```python\n(.*?)```", text, re.S)
+    assert code, "the page lost its 'Reading the archive yourself' example"
+    monkeypatch.chdir(REPO)
+    exec(compile(code[1], "gridworld_study.md", "exec"), {})
+    row = next(c for c in finding_counts(ARCHIVE, tuple(f for f in FINDINGS if f.key == "j")))
+    assert capsys.readouterr().out.strip() == f"{row['n']} seeds; {row['learned']} learned"
