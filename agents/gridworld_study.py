@@ -55,6 +55,10 @@ rollouts and 1,000 updates per epoch, 5 retained epochs, 3 x 64 networks unless 
   corl        CORL's EDAC details (update order alpha -> actor -> critic, its initialisation; `--corl`, tagged
               _corl) on RAVL (N = 10, eta = 1) at k = 5 (30 epochs) and k = 10, SAC and the demo's RAVL (N = 3,
               eta = 1) at k = 5, SAC at k = 10; seeds 0-2 (`corl_specs`), claimed before the seeds filled below.
+  alpha-eta   (2026-12-20) with alpha fixed at 0.1 at k = 10, SAC-N (N = 10, eta = 0) learned in 3 of 3 seeds
+              and RAVL (N = 10, eta = 0.001) in 1 of 3 (one-sided Fisher p = 0.2): does the diversity term
+              itself, at 0.1 % of the paper's smallest eta, stop learning? Seeds 3-7 of both, alternating
+              (`alpha_eta_specs`), claimed before the seeds filled below.
   (last)      seeds 1, 2 of every goal-2,4, factors and entropy setting run with seed 0 alone (`seed_fill_specs`).
               (eta = 0.01 at N = 3 (3 seeds) and 4 at k = 5 are in ravl-sweep.) Then (`seed_fill_specs`) the
               missing seeds 0-2 of every ravl-sweep, alpha, retain and k10-sweep setting, seed 1 of each first.
@@ -177,12 +181,20 @@ def corl_specs() -> list[tuple[str, GridRunSpec]]:
     return [("corl", replace(s, corl=True, seed=seed)) for seed in (0, 1, 2) for s in settings]
 
 
+def alpha_eta_specs(seeds: range = range(3, 8)) -> list[tuple[str, GridRunSpec]]:
+    """SAC-N and RAVL with eta = 0.001 (N = 10, k = 10, alpha 0.1, 50 epochs) for more seeds, one pair per seed:
+    a partial pass leaves both settings with as many seeds (~12 min per run on a free core)."""
+    k10 = replace(_RAVL, k=10, epochs=50, alpha=0.1, num_critics=10)
+    return [("alpha-eta", replace(k10, eta=eta, seed=seed)) for seed in seeds for eta in (0.0, 0.001)]
+
+
 def study_specs() -> list[tuple[str, GridRunSpec]]:
     """(group, spec) in run order: the settings as they were planned, then the seeds that give each 3."""
     out = planned_specs()
     out += seed_fill_specs(out, MORE_SEEDS, seed_major=False)
     # A new question before more seeds of answered ones (the runs below were still pending when it was added).
     out += corl_specs()
+    out += alpha_eta_specs()
     out += seed_fill_specs(out, THREE_SEEDS)
     # `--preset paper`'s RAVL at k = 10 stayed at mu0 for 150 epochs in seed 0 (2026-12-18): its seeds 1, 2, last
     # (~2.5 h each alone on 2 cores: `--jobs 1 --threads 2 --only 'ravl_k10_N10_eta1_w256_*'`).

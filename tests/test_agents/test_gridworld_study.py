@@ -31,7 +31,7 @@ def test_every_study_run_has_its_own_directory_and_group():
     names = [s.run_name for _, s in specs]
     assert len(names) == len(set(names))
     assert {g for g, _ in specs} == {"main-k5", "goal-2,4", "k10", "ravl-sweep", "entropy", "factors",
-                                       "alpha", "retain", "paper", "k10-sweep", "corl"}
+                                       "alpha", "retain", "paper", "k10-sweep", "corl", "alpha-eta"}
     for group, spec in specs:
         assert group_of(spec.run_name) == group
     assert all(group_of(replace(s, seed=0).run_name) == "main-k5" for s in MAIN)  # the demo's runs
@@ -52,17 +52,26 @@ def test_every_study_setting_has_3_seeds():
 
 
 def test_the_added_seeds_come_last_seed_1_of_every_setting_first():
-    from agents.gridworld_study import MORE_SEEDS, THREE_SEEDS, corl_specs, planned_specs, seed_fill_specs
+    from agents.gridworld_study import (
+        MORE_SEEDS,
+        THREE_SEEDS,
+        alpha_eta_specs,
+        corl_specs,
+        planned_specs,
+        seed_fill_specs,
+    )
 
     base = planned_specs()
     base += seed_fill_specs(base, MORE_SEEDS, seed_major=False)
-    base += corl_specs()  # a new question, claimed before the filled seeds of answered ones
+    base += corl_specs() + alpha_eta_specs()  # new questions, claimed before the filled seeds of answered ones
     added = seed_fill_specs(base, THREE_SEEDS)
     assert added and study_specs()[:len(base) + len(added)] == base + added
     seeds = [s.seed for _, s in added]
     assert seeds == sorted(seeds, key=(1, 2, 0).index)
     assert {g for g, _ in added} <= set(THREE_SEEDS)
     assert seed_fill_specs(base + added, THREE_SEEDS) == []  # nothing left to add once they are listed
+    pairs = [(s.seed, s.eta) for _, s in alpha_eta_specs()]  # one pair per seed: equal seeds at any stop
+    assert pairs == [(seed, eta) for seed in range(3, 8) for eta in (0.0, 0.001)]
 
 
 def test_group_major_seed_fill_goes_group_by_group_seed_1_first():
