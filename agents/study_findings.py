@@ -107,7 +107,7 @@ FINDINGS = (
             _oracle_k10_a001, "learned", "count", (1, 3)),
     Finding("c5", "SAC-OraclePatch, every other setting (k = 5 at the paper's goal; k = 10 at width 64 with "
                   "table 6's buffer, alpha auto or 0.1, any entropy target or patch)",
-            _oracle_other, "learned", "count", (1, 31)),
+            _oracle_other, "learned", "count", (1, 32)),
     Finding("d", "SAC, k = 10, width 256, auto alpha (`--preset paper`)",
             lambda s: s.agent == "sac" and s.k == 10 and s.hidden == 256 and s.goal == _PAPER_GOAL and _auto(s),
             "both", "all"),
