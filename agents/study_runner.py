@@ -95,7 +95,10 @@ def run_threads(record: dict) -> int | None:
     starts = record.get("computed_with") or [{"device": record.get("device", "cpu"),
                                               "threads": record.get("threads", 1)}]
     kinds = {(s.get("device"), s.get("threads")) for s in starts}
-    return next(iter(kinds))[1] if len(kinds) == 1 and next(iter(kinds))[0] == "cpu" else None
+    if len(kinds) != 1:
+        return None
+    device, threads = kinds.pop()
+    return threads if device == "cpu" else None
 
 
 def epoch_seconds(archive: Path, threads: int = 1) -> dict[tuple, float]:
