@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import argparse
 
-from eor_envs.cli import count, seed
+from eor_envs.cli import count, nonnegative, seed
 
 # `--corl` of `eor train` and `eor reproduce gridworld` (agents.sac.corl_options)
 CORL_HELP = ("CORL's EDAC details (the paper's base, appendix D): an update runs alpha -> actor -> critic instead of "
@@ -32,21 +32,21 @@ def add_parser(subparsers, command: str) -> None:
     p.add_argument("algo", nargs="?", choices=ALGOS)
     p.add_argument("--dataset", help="an eor MuJoCo dataset id, e.g. eor/hopper/medium-v0")
     p.add_argument("--seeds", type=seed(), nargs="+", default=[0])
-    p.add_argument("--epochs", type=int, default=50)
-    p.add_argument("--updates", type=int, default=1000, help="gradient updates per epoch")
-    p.add_argument("--rollouts", type=int, default=50_000, help="rollouts per epoch (model-based algorithms)")
-    p.add_argument("--k", type=int, default=None, help="rollout length (default: the algorithm's)")
+    p.add_argument("--epochs", type=count(), default=50)
+    p.add_argument("--updates", type=count(), default=1000, help="gradient updates per epoch")
+    p.add_argument("--rollouts", type=count(), default=50_000, help="rollouts per epoch (model-based algorithms)")
+    p.add_argument("--k", type=count(), default=None, help="rollout length (default: the algorithm's)")
     p.add_argument("--real-ratio", type=float, default=None, help="share of each batch from the dataset")
     p.add_argument("--critics", type=count(1), default=None, help="critic ensemble size N")
-    p.add_argument("--eta", type=float, default=None, help="EDAC diversity weight")
+    p.add_argument("--eta", type=nonnegative, default=None, help="EDAC diversity weight")
     p.add_argument("--manual-grad", action="store_true",
                    help="hand-derived critic and actor gradients: the same losses, ~1.4-1.5x faster updates at N = 10 "
                         "(agents/common/critic_grads.py; equal to autograd's to rounding, not bit for bit)")
     p.add_argument("--corl", action="store_true", help=CORL_HELP)
-    p.add_argument("--penalty-coef", type=float, default=None, help="MOPO's lambda (mopo only)")
+    p.add_argument("--penalty-coef", type=nonnegative, default=None, help="MOPO's lambda (mopo only)")
     p.add_argument("--model-path", default=None, help="a learned model file instead of the shipped one")
-    p.add_argument("--eval-every", type=int, default=5, help="evaluate on the real env every this many epochs")
-    p.add_argument("--eval-episodes", type=int, default=10)
+    p.add_argument("--eval-every", type=count(), default=5, help="evaluate on the real env every this many epochs")
+    p.add_argument("--eval-episodes", type=count(), default=10)
     p.add_argument("--out", default="runs/offline")
     p.add_argument("--device", default="cpu")
     p.add_argument("--threads", type=count(), default=1, help="torch CPU threads")

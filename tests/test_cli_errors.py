@@ -109,8 +109,11 @@ def test_train_refuses_repeated_seeds_and_views_without_their_partner(tmp_path, 
     base = ["train", "bc", "--dataset", "eor/hopper/random-v0", "--out", str(tmp_path / "runs")]
     assert main([*base, "--seeds", "1", "1"]) == 2
     assert "eor train: error: --seeds names a seed twice" in capsys.readouterr().err  # the README's form
-    assert main([*base, "--epochs", "0"]) == 2
-    assert "eor train: error: must be >= 1 (probe_starts >= 0): epochs" in capsys.readouterr().err
+    for flag, value, message in (("--epochs", "0", "must be >= 1, got 0"), ("--k", "-1", "must be >= 1, got -1"),
+                                 ("--eta", "nan", "must be a finite number >= 0, got nan")):
+        with pytest.raises(SystemExit):  # argparse's refusal, before any run starts (as eor reproduce's)
+            main([*base, flag, value])
+        assert f"argument {flag}: {message}" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main([*base, "--seeds", "-1"])
     assert "argument --seeds: must be >= 0, got -1" in capsys.readouterr().err
