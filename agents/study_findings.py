@@ -130,7 +130,7 @@ FINDINGS = (
             "both", "all"),
     Finding("i1", "RAVL with eta > 0 (N = 3, 5, 10), k = 10, alpha fixed at 0.1",
             lambda s: (s.agent == "ravl" and s.eta > 0 and s.k == 10 and s.alpha == 0.1
-                       and s.goal == _PAPER_GOAL), "learned", "count", (2, 22)),
+                       and s.goal == _PAPER_GOAL), "learned", "count", (3, 23)),
     Finding("j", "RAVL N = 3, eta = 0.01, k = 10, width 64, 50,000 rollouts, 1,000 updates, auto alpha",
             lambda s: _k10_n3(s) and s.eta == 0.01, "learned", "count", (10, 20)),
     Finding("k", "the same with eta = 0 (SAC-N with 3 critics)",
