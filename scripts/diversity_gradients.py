@@ -23,6 +23,7 @@ from agents.common.seeding import limit_threads, seed_everything
 from agents.gridworld import GridRunSpec, make_env, sac_config_for
 from agents.mbpo import MBPO
 from agents.sac import SAC, critic_action_gradients, diversity_term
+from eor_envs.cli import count, nonnegative, seed
 
 
 def gradient_parts(agent: SAC, batch: dict, target: torch.Tensor) -> dict[str, float]:
@@ -30,7 +31,7 @@ def gradient_parts(agent: SAC, batch: dict, target: torch.Tensor) -> dict[str, f
     params = list(agent.critic.parameters())
     q, grads = critic_action_gradients(agent.critic, batch["obs"], batch["act"], create_graph=True)
     div = diversity_term(grads.float())
-    td = ((q - target.unsqueeze(0)) ** 2).mean(dim=1).sum()
+    td = ((q - target.unsqueeze(0)) ** 2).mean(dim=1).sum()  # SAC's TD loss (a test checks the two agree)
     g_td = torch.autograd.grad(td, params, retain_graph=True)
     g_div = torch.autograd.grad(div, params, allow_unused=True)
     norm = lambda gs: float(torch.sqrt(sum((g.detach() ** 2).sum() for g in gs if g is not None)))  # noqa: E731
@@ -63,18 +64,16 @@ def train(spec: GridRunSpec, every: int, report=print) -> SAC:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--eta", type=float, default=0.001)
-    p.add_argument("--critics", type=int, default=10)
-    p.add_argument("--alpha", type=float, default=0.1, help="fixed temperature (the alpha-eta group's 0.1)")
-    p.add_argument("--k", type=int, default=10)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--epochs", type=int, default=3)
-    p.add_argument("--updates", type=int, default=1000, help="updates per epoch")
-    p.add_argument("--rollouts", type=int, default=50_000, help="rollouts per epoch")
-    p.add_argument("--every", type=int, default=500, help="measure every this many updates")
+    p.add_argument("--eta", type=nonnegative, default=0.001)
+    p.add_argument("--critics", type=count(2), default=10, help="ensemble size (>= 2: the term compares members)")
+    p.add_argument("--alpha", type=nonnegative, default=0.1, help="fixed temperature (the alpha-eta group's 0.1)")
+    p.add_argument("--k", type=count(), default=10)
+    p.add_argument("--seed", type=seed(), default=0)
+    p.add_argument("--epochs", type=count(), default=3)
+    p.add_argument("--updates", type=count(), default=1000, help="updates per epoch")
+    p.add_argument("--rollouts", type=count(), default=50_000, help="rollouts per epoch")
+    p.add_argument("--every", type=count(), default=500, help="measure every this many updates")
     args = p.parse_args(argv)
-    if args.critics < 2:
-        p.error("--critics must be >= 2: the diversity term compares members")
     limit_threads(1)
     spec = GridRunSpec(agent="ravl", k=args.k, num_critics=args.critics, eta=args.eta, alpha=args.alpha,
                        seed=args.seed, epochs=args.epochs, updates_per_epoch=args.updates,
