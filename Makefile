@@ -32,7 +32,7 @@ lint: $(STAMP)
 
 # Refill docs/gridworld_study.md's generated tables from the archive after `--archive results/gridworld`.
 study-docs: $(STAMP)
-	$(PY) -m agents.study_docs --drop-repeated docs/gridworld_study.md README.md
+	$(PY) -m agents.study_docs --drop-repeated docs/gridworld_study.md docs/offline.md README.md
 
 clean:
 	rm -rf $(VENV) .pytest_cache .benchmarks

@@ -20,7 +20,7 @@ own tables) are not built in, nor the Oracle's (table 1's Oracle is MOPO with th
 r = 0.05 and lambda = 1 everywhere unless given; random datasets, absent
 from table 5, use RAVL's most common setting there (N = 10, eta = 1, k = 5, r = 0.05).
 
-A run lives in `<out>/<run_name>/` (spec.json, metrics.csv, checkpoint.pt, policy.pt) and resumes
+A run lives in `<out>/<run_name>/` (spec.json, metrics.csv, checkpoint.pt, policy.pt, critics.pt) and resumes
 from its checkpoint; a finished run is extended by asking for more epochs.
 """
 
@@ -248,7 +248,7 @@ def train_offline(spec: OfflineSpec, out_dir: str | Path = "runs/offline", devic
     trainer = MBPO(agent, env, cfg, seed=spec.seed, offline=offline, device=device)
     run_dir.mkdir(parents=True, exist_ok=True)
     if not resume:
-        remove_outputs(run_dir, "policy.pt")  # a finished run's (MBPO drops the checkpoint and metrics)
+        remove_outputs(run_dir, "policy.pt", "critics.pt")  # a finished run's (MBPO drops the checkpoint and metrics)
     model_sha = _model_sha256(env)
     if resume and (run_dir / "checkpoint.pt").is_file():
         old_sha = read_json(run_dir / "spec.json").get("model_sha256")
@@ -298,6 +298,8 @@ def train_offline(spec: OfflineSpec, out_dir: str | Path = "runs/offline", devic
             env.close()
     save_checkpoint(run_dir / "policy.pt", agent.policy_file(gym_id=meta["eval_env"], dataset_id=spec.dataset_id,
                                                              algo=spec.algo, epoch=trainer.epoch, run=spec.run_name))
+    if spec.algo != "bc":  # the final networks without the buffer: what an archived run keeps for `--probe`
+        save_checkpoint(run_dir / "critics.pt", agent.networks_file(epoch=trainer.epoch, run=spec.run_name))
     return run_dir
 
 

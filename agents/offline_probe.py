@@ -179,7 +179,9 @@ def probe_buffer(agent, arrays: dict[str, np.ndarray], dataset_id: str, num_stat
 
 
 def probe_run(run_dir: str | Path, starts: int = 1000, horizon: int = 500, seed: int = 0) -> dict:
-    """`probe_agent` for the agent in a run directory's checkpoint (the run's last saved epoch)."""
+    """`probe_agent` for the agent in a run directory's checkpoint (the run's last saved epoch), or, in an
+    archived run (results/offline/, no checkpoint), in its final networks `critics.pt`: there the rollout
+    buffer is gone, so the buffer's edge-of-reach columns are left out (the archive's probe.json has them)."""
     from agents.common.buffer import EpochReplayBuffer
     from agents.common.checkpoint import load_checkpoint
     from agents.sac import SAC, SACConfig
@@ -188,6 +190,12 @@ def probe_run(run_dir: str | Path, starts: int = 1000, horizon: int = 500, seed:
     spec = read_json(run_dir / "spec.json")
     if spec.get("algo") == "bc":
         raise ValueError(f"{run_dir} is a BC run: it has no critic to probe")
+    if not (run_dir / "checkpoint.pt").is_file() and (run_dir / "critics.pt").is_file():
+        networks = load_checkpoint(run_dir / "critics.pt")
+        agent = SAC.from_networks_file(networks)
+        k = spec.get("hyperparameters", {}).get("rollout_length")
+        probe = probe_agent(agent, spec["dataset_id"], starts=starts, horizon=horizon, seed=seed, rollout_length=k)
+        return {"run": run_dir.name, "epoch": int(networks["meta"]["epoch"]), **probe}
     state = load_checkpoint(run_dir / "checkpoint.pt")["mbpo"]
     agent = SAC(SACConfig(**{**state["agent"]["config"], "device": "cpu"}), seed=0)
     agent.load_state_dict(state["agent"])

@@ -3,13 +3,9 @@ checkpoint, which holds the whole buffer), copied one whole run directory at a t
 
 from __future__ import annotations
 
-import contextlib
-import os
-import shutil
-import tempfile
 from pathlib import Path
 
-from eor_envs.atomic import atomic_write_bytes, read_json
+from eor_envs.atomic import atomic_replace_dir, read_json
 
 from .gridworld import GridRunSpec
 
@@ -45,7 +41,7 @@ def archive_runs(src: Path, dst: Path, finished_only: bool = False, names: set[s
             check_loadable(d, files)
             chosen.append((d.name, files))
         for name, files in chosen:  # only once every run passed: a damaged one stops the archive before a copy
-            _replace_dir(dst / name, files)
+            atomic_replace_dir(dst / name, files)
     return [name for name, _ in chosen]
 
 
@@ -70,33 +66,3 @@ def _finished_copy(run_dir: Path) -> bool:
         return is_finished(run_dir, GridRunSpec.from_json(read_json(run_dir / "spec.json")))
     except (OSError, ValueError, TypeError):
         return False
-
-
-def _replace_dir(target: Path, files: dict[str, bytes]) -> None:
-    """Make `target` hold exactly `files`, all at once: written into a temp directory, then renamed into place
-    (the old copy is renamed aside first and removed after), so a crash leaves the old or the new copy, never a
-    mix. The temp directory `.archive-tmp/` holds no metrics.csv of its own, so readers of the archive skip it."""
-    work = target.parent / ".archive-tmp"
-    work.mkdir(parents=True, exist_ok=True)
-    old = work / f"{target.name}.old"
-    if old.is_dir() and not target.exists():  # a crash between the two renames below: put the old copy back
-        os.rename(old, target)
-    tmp = Path(tempfile.mkdtemp(dir=work, prefix=f"{target.name}.new-"))
-    try:
-        os.chmod(tmp, 0o755)  # (mkdtemp makes it 0700)
-        for name, data in files.items():
-            atomic_write_bytes(tmp / name, data)
-        shutil.rmtree(old, ignore_errors=True)
-        if target.exists():
-            os.rename(target, old)
-        try:
-            os.rename(tmp, target)
-        except OSError:
-            if old.is_dir():
-                os.rename(old, target)
-            raise
-        shutil.rmtree(old, ignore_errors=True)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-        with contextlib.suppress(OSError):
-            work.rmdir()  # gone when empty

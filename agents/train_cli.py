@@ -11,11 +11,14 @@ Example: `eor train bc --dataset eor/hopper/medium-v0 --seeds 0 1 2 --epochs 10`
 `eor train --probe RUN_DIR` compares a run's critic with the true values of its policy, rolled out
 in the true simulator from dataset states (the edge-of-reach overestimation, measured); training
 does the same at every evaluation. `eor train --plot RUN_DIR ... --figure F.png` draws runs side by side.
+`eor train --archive RUN_DIR ...` keeps finished runs in results/offline/ (their final probe and a 100-episode
+evaluation measured then), and `eor train --summarize` prints that archive as one table (agents.offline_archive).
 """
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from eor_envs.cli import count, nonnegative, seed
 
@@ -46,7 +49,8 @@ def add_parser(subparsers, command: str) -> None:
     p.add_argument("--penalty-coef", type=nonnegative, default=None, help="MOPO's lambda (mopo only)")
     p.add_argument("--model-path", default=None, help="a learned model file instead of the shipped one")
     p.add_argument("--eval-every", type=count(), default=5, help="evaluate on the real env every this many epochs")
-    p.add_argument("--eval-episodes", type=count(), default=10)
+    p.add_argument("--eval-episodes", type=count(), default=None,
+                   help="episodes per evaluation (default 10 while training, 100 with --archive)")
     p.add_argument("--out", default="runs/offline")
     p.add_argument("--device", default="cpu")
     p.add_argument("--threads", type=count(), default=1, help="torch CPU threads")
@@ -61,6 +65,11 @@ def add_parser(subparsers, command: str) -> None:
     p.add_argument("--plot", nargs="+", metavar="RUN_DIR",
                    help="only draw these runs' score and critic-vs-true-value curves into --figure")
     p.add_argument("--figure", default="runs/offline/compare.png", help="where --plot writes its PNG")
+    p.add_argument("--archive", nargs="+", metavar="RUN_DIR",
+                   help="only copy these finished runs into --archive-dir, with their final probe (--probe-starts, "
+                        "default 1000) and an evaluation (--eval-episodes, default 100) measured now")
+    p.add_argument("--archive-dir", default="results/offline", help="where --archive writes and --summarize reads")
+    p.add_argument("--summarize", action="store_true", help="only print the runs in --archive-dir as one table")
     p.set_defaults(func=_run)
 
 
@@ -83,15 +92,39 @@ def _probe(args) -> int:
     return 0
 
 
+def _archive(args) -> int:
+    from .offline_archive import archive_offline, offline_table
+
+    if args.summarize:
+        if not Path(args.archive_dir).is_dir():
+            raise SystemExit(f"--summarize: no archive at {args.archive_dir}")
+        print(offline_table(args.archive_dir), end="")
+        return 0
+    if args.probe_starts == 0:
+        raise SystemExit("--archive: needs --probe-starts >= 1 (the archived probe.json is measured with them)")
+    try:
+        done = archive_offline(args.archive, args.archive_dir, probe_starts=args.probe_starts or 1000,
+                               episodes=args.eval_episodes or 100)
+    except (ValueError, FileNotFoundError) as err:
+        raise SystemExit(f"--archive: {err}") from None
+    for d in done:
+        print(f"archived {d}")
+    return 0
+
+
 def _run(args) -> int:
     from .offline import OfflineSpec, final_scores, train_offline
 
     if args.json and not args.probe:
         raise SystemExit("--json goes with --probe (it writes the probes)")
-    if args.probe and args.plot:
-        raise SystemExit("--probe and --plot are two views: give one")
+    views = [flag for flag, on in (("--probe", args.probe), ("--plot", args.plot), ("--archive", args.archive),
+                                   ("--summarize", args.summarize)) if on]
+    if len(views) > 1:
+        raise SystemExit(f"{' and '.join(views)} are separate commands: give one")
     if args.probe:
         return _probe(args)
+    if args.archive or args.summarize:
+        return _archive(args)
     if args.plot:
         from .offline_plots import plot_runs, probe_table
         try:
@@ -111,7 +144,8 @@ def _run(args) -> int:
                              real_ratio=args.real_ratio, num_critics=args.critics, eta=args.eta,
                              penalty_coef=args.penalty_coef, model_path=args.model_path,
                              manual_grad=args.manual_grad, corl=args.corl,
-                             eval_every=args.eval_every, eval_episodes=args.eval_episodes,
+                             eval_every=args.eval_every,
+                             eval_episodes=10 if args.eval_episodes is None else args.eval_episodes,
                              **({} if args.probe_starts is None else {"probe_starts": args.probe_starts}))
                  for s in args.seeds]
     except ValueError as err:

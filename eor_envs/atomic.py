@@ -7,8 +7,10 @@ never half of one.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import shutil
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -94,3 +96,35 @@ def atomic_torch_save(obj, path: str | os.PathLike) -> Path:
             f.flush()
             os.fsync(f.fileno())
     return Path(path)
+
+
+def atomic_replace_dir(target: str | os.PathLike, files: dict[str, bytes]) -> None:
+    """Make `target` hold exactly `files`, all at once: written into a temp directory, then renamed into place
+    (the old copy is renamed aside first and removed after), so a crash leaves the old or the new copy, never a
+    mix. The temp directory `.archive-tmp/` holds no metrics.csv of its own, so readers of an archive skip it
+    (the run archives: agents.study_archive, agents.offline_archive)."""
+    target = Path(target)
+    work = target.parent / ".archive-tmp"
+    work.mkdir(parents=True, exist_ok=True)
+    old = work / f"{target.name}.old"
+    if old.is_dir() and not target.exists():  # a crash between the two renames below: put the old copy back
+        os.rename(old, target)
+    tmp = Path(tempfile.mkdtemp(dir=work, prefix=f"{target.name}.new-"))
+    try:
+        os.chmod(tmp, 0o755)  # (mkdtemp makes it 0700)
+        for name, data in files.items():
+            atomic_write_bytes(tmp / name, data)
+        shutil.rmtree(old, ignore_errors=True)
+        if target.exists():
+            os.rename(target, old)
+        try:
+            os.rename(tmp, target)
+        except OSError:
+            if old.is_dir():
+                os.rename(old, target)
+            raise
+        shutil.rmtree(old, ignore_errors=True)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+        with contextlib.suppress(OSError):
+            work.rmdir()  # gone when empty

@@ -335,7 +335,8 @@ def test_archiving_finished_runs_skips_unfinished_and_live_claimed_ones(tmp_path
 
 
 def test_archiving_never_replaces_a_finished_copy_by_a_restarted_run_and_swaps_whole_dirs(tmp_path):
-    from agents.study_archive import _replace_dir, archive_runs
+    from agents.study_archive import archive_runs
+    from eor_envs.atomic import atomic_replace_dir as _replace_dir
 
     src, dst = tmp_path / "runs", tmp_path / "archive"
     d = _write_run(src, "run", 0, [10, 99], [50, 90], [-20, -5])
@@ -347,7 +348,7 @@ def test_archiving_never_replaces_a_finished_copy_by_a_restarted_run_and_swaps_w
     (d / "metrics.csv").write_text((d / "metrics.csv").read_text().splitlines()[0] + "\n")
     assert archive_runs(src, dst) == []
     assert (dst / "run" / "policy.pt").read_bytes() == _pt("old policy") and (dst / "run" / "history.pt").exists()
-    import agents.study_archive as study_archive
+    import eor_envs.atomic as atomic
 
     real = os.rename
 
@@ -356,12 +357,12 @@ def test_archiving_never_replaces_a_finished_copy_by_a_restarted_run_and_swaps_w
             raise OSError("disk full")
         return real(a, b)
 
-    study_archive.os.rename = failing
+    atomic.os.rename = failing
     try:
         with pytest.raises(OSError, match="disk full"):
             _replace_dir(dst / "run", {"metrics.csv": b"epoch\n"})
     finally:
-        study_archive.os.rename = real
+        atomic.os.rename = real
     assert (dst / "run" / "policy.pt").read_bytes() == _pt("old policy")
     # a crash between the swap's two renames leaves the old copy aside: the next swap of that run restores it first
     work = dst / ".archive-tmp"

@@ -137,6 +137,13 @@ def test_the_study_page_tables_match_the_archive():
     assert refresh(doc, ARCHIVE, check=True) == ([], 0), "run `make study-docs` (--drop-repeated) after archiving runs"
 
 
+def test_the_offline_pages_archive_table_matches_results_offline():
+    """docs/offline.md's table of the MuJoCo archive: `eor train --archive` without `make study-docs` fails here."""
+    doc = REPO / "docs" / "offline.md"
+    assert [source for source, _, _ in blocks(doc.read_text())] == ["eor train --summarize"]
+    assert refresh(doc, ARCHIVE, check=True) == ([], 0), "run `make study-docs` after `eor train --archive`"
+
+
 def test_the_pages_archive_reading_example_runs_and_agrees_with_the_findings(monkeypatch, capsys):
     """docs/gridworld_study.md's standard-library example over results/gridworld prints row j's counts."""
     import re

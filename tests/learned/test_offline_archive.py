@@ -1,0 +1,106 @@
+"""`eor train --archive` / `--summarize`: finished runs are kept with their final probe and evaluation, unfinished or
+damaged ones are refused before anything is written, and the archived networks answer `--probe` as the checkpoint."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from agents.offline import OfflineSpec, train_offline
+from agents.offline_archive import archive_offline, offline_table
+from agents.offline_probe import probe_run
+from eor_envs.evaluation import evaluate
+
+from .conftest import DATASET_ID
+
+TINY = {"epochs": 2, "updates_per_epoch": 5, "eval_every": 1, "eval_episodes": 2, "hidden": 32,
+        "probe_starts": 4, "probe_horizon": 10}
+
+
+@pytest.fixture
+def runs(dataset, tmp_path):
+    """A finished oracle run (model-based: buffer probe too) and a finished BC run (no critic)."""
+    oracle = train_offline(OfflineSpec("oracle", DATASET_ID, num_rollouts=16, **TINY), tmp_path / "runs")
+    bc = train_offline(OfflineSpec("bc", DATASET_ID, **TINY), tmp_path / "runs")
+    return oracle, bc
+
+
+def test_a_finished_run_is_archived_with_its_final_probe_and_evaluation(runs, tmp_path):
+    oracle, bc = runs
+    dst = tmp_path / "archive"
+    assert archive_offline([oracle, bc], dst, probe_starts=4, episodes=3) == [dst / oracle.name, dst / bc.name]
+    assert sorted(p.name for p in (dst / oracle.name).iterdir()) == [
+        "critics.pt", "evaluation.json", "metrics.csv", "policy.pt", "probe.json", "spec.json"]
+    assert sorted(p.name for p in (dst / bc.name).iterdir()) == ["evaluation.json", "metrics.csv", "policy.pt",
+                                                                "spec.json"]
+    assert (dst / oracle.name / "metrics.csv").read_bytes() == (oracle / "metrics.csv").read_bytes()
+    probe = json.loads((dst / oracle.name / "probe.json").read_text())
+    assert probe == json.loads(json.dumps(probe_run(oracle, starts=4)))  # the checkpoint's, buffer columns too
+    assert probe["epoch"] == 2 and np.isfinite(probe["q_err_edge"])
+    ev = json.loads((dst / bc.name / "evaluation.json").read_text())
+    want = evaluate(str(bc / "policy.pt"), dataset_id=DATASET_ID, episodes=3, seeds=(0,))
+    assert ev["episodes"] == 3 and ev["seeds"] == [0] and ev["returns"] == want.to_dict()["returns"]
+
+
+def test_the_archived_networks_answer_probe_as_the_checkpoint_did(runs, tmp_path):
+    oracle, _ = runs
+    (archived,) = archive_offline([oracle], tmp_path / "archive", probe_starts=4, episodes=2)
+    here, there = probe_run(oracle, starts=4, horizon=30), probe_run(archived, starts=4, horizon=30)
+    assert "q_err_edge" in here and "q_err_edge" not in there  # the buffer stayed behind
+    same = ("epoch", "q_estimate_mean", "true_value_mean", "q_estimate_k_mean", "true_value_k_mean", "alpha")
+    assert {k: there[k] for k in same} == pytest.approx({k: here[k] for k in same})
+
+
+def test_an_unfinished_or_damaged_run_is_refused_and_nothing_is_written(runs, tmp_path):
+    oracle, bc = runs
+    dst = tmp_path / "archive"
+    spec = json.loads((oracle / "spec.json").read_text())
+    (oracle / "spec.json").write_text(json.dumps({**spec, "epochs": 3}))
+    with pytest.raises(ValueError, match="trained 2 of its 3 epochs"):
+        archive_offline([bc, oracle], dst, probe_starts=4, episodes=2)
+    assert not dst.exists()  # bc passed, but nothing is written until every run has
+    (oracle / "spec.json").write_text(json.dumps(spec))
+    (oracle / "critics.pt").write_bytes(b"not torch")
+    with pytest.raises(ValueError, match="critics.pt is damaged"):
+        archive_offline([oracle], dst, probe_starts=4, episodes=2)
+    with pytest.raises(FileNotFoundError, match="no spec.json"):
+        archive_offline([tmp_path / "nothing"], dst)
+    assert not dst.exists()
+
+
+def test_rearchiving_keeps_the_probe_and_a_changed_request_needs_the_checkpoint(runs, tmp_path):
+    oracle, _ = runs
+    (archived,) = archive_offline([oracle], tmp_path / "archive", probe_starts=4, episodes=2)
+    before = {p.name: p.read_bytes() for p in archived.iterdir()}
+    assert archive_offline([archived], tmp_path / "archive", probe_starts=4, episodes=2) == [archived]
+    assert {p.name: p.read_bytes() for p in archived.iterdir()} == before
+    with pytest.raises(ValueError, match="no checkpoint.pt to probe its last epoch with 8 starts"):
+        archive_offline([archived], tmp_path / "archive", probe_starts=8, episodes=2)
+
+
+def test_the_table_and_the_cli(runs, tmp_path, capsys):
+    from eor_envs.cli import main
+
+    oracle, bc = runs
+    dst = tmp_path / "archive"
+    assert main(["train", "--archive", str(oracle), str(bc), "--archive-dir", str(dst), "--probe-starts", "4",
+                 "--eval-episodes", "2"]) == 0
+    assert f"archived {dst / oracle.name}" in capsys.readouterr().out
+    table = offline_table(dst)
+    lines = table.splitlines()
+    assert len(lines) == 4 and lines[2].startswith(f"| {bc.name} | 2 | ") and "| - | - |" in lines[2]
+    probe = json.loads((dst / oracle.name / "probe.json").read_text())
+    assert f"| {probe['q_estimate_mean']:,.1f} | {probe['true_value_mean']:.1f} |" in lines[3]
+    assert "(2 ep.)" in lines[3] and "highest" in lines[3]
+    assert main(["train", "--summarize", "--archive-dir", str(dst)]) == 0
+    assert capsys.readouterr().out == table
+    from agents.study_docs import render
+    assert render(f"eor train --summarize --archive-dir {dst}", tmp_path) == table  # docs/offline.md's block
+    assert main(["train", "--summarize", "--archive-dir", str(tmp_path / "none")]) == 2
+    assert "no archive at" in capsys.readouterr().err
+    assert main(["train", "--archive", str(oracle), "--probe", str(oracle)]) == 2
+    assert "separate commands" in capsys.readouterr().err
+    assert main(["train", "--archive", str(tmp_path / "nothing"), "--archive-dir", str(dst)]) == 2
+    assert "--archive: " in capsys.readouterr().err
