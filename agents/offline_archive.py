@@ -135,27 +135,43 @@ def _q_path(q: np.ndarray, epochs: np.ndarray) -> str:
             + f"; highest {q[peak]:,.0f} ({int(epochs[peak])})")
 
 
+def archived_runs(archive: str | Path = ARCHIVE) -> list[dict]:
+    """Every archived run (a directory with evaluation.json), sorted by name: `name`, `spec`, `metrics` (metrics.csv's
+    numeric columns), `evaluation`, `score` (its mean normalized score, or mean return without reference scores)
+    and `probe` (probe.json, None for BC)."""
+    from .gridworld_plots import read_metrics
+
+    out = []
+    for d in sorted(p for p in Path(archive).iterdir() if (p / "evaluation.json").is_file()):
+        ev = read_json(d / "evaluation.json")
+        scores = ev["normalized_scores"] if ev.get("normalized_scores") else ev["returns"]
+        out.append({"name": d.name, "spec": read_json(d / "spec.json"), "metrics": read_metrics(d),
+                    "evaluation": ev, "score": float(np.mean(scores)),
+                    "probe": read_json(d / "probe.json") if (d / "probe.json").is_file() else None})
+    return out
+
+
+def k_error(probe: dict) -> float:
+    """The critic's error at the states the true rollouts reach k steps on (nan if none, or a model-free run)."""
+    return probe.get("q_estimate_k_mean", math.nan) - probe.get("true_value_k_mean", math.nan)
+
+
 def offline_table(archive: str | Path = ARCHIVE) -> str:
     """One markdown row per archived run: budget, the 100-episode score, the final probe (critic and true value at
     the data, the error there and k steps on, at the buffer's edge-of-reach vs other next states) and the critic's
     mean Q over training."""
-    from .gridworld_plots import read_metrics
-
     rows = ["| run | epochs | score | critic at data | true at data | error at data | error k steps on "
             "| error at buffer edge-of-reach / other | mean Q (epoch) |", "|" + "---|" * 9]
-    for d in sorted(p for p in Path(archive).iterdir() if (p / "evaluation.json").is_file()):
-        spec, ev = read_json(d / "spec.json"), read_json(d / "evaluation.json")
-        m = read_metrics(d)
-        scores = np.asarray(ev["normalized_scores"] if ev.get("normalized_scores") else ev["returns"])
-        score = f"{scores.mean():.1f} ({ev['episodes']} ep.)"
-        if (d / "probe.json").is_file():
-            p = read_json(d / "probe.json")
-            k_err = p.get("q_estimate_k_mean", math.nan) - p.get("true_value_k_mean", math.nan)
+    for run in archived_runs(archive):
+        p, m = run["probe"], run["metrics"]
+        score = f"{run['score']:.1f} ({run['evaluation']['episodes']} ep.)"
+        if p is not None:
+            k_err = k_error(p)
             probe = [f"{p['q_estimate_mean']:,.1f}", f"{p['true_value_mean']:.1f}", f"{p['q_error_mean']:+,.1f}",
                      "-" if math.isnan(k_err) else f"{k_err:+,.1f}",
                      f"{p['q_err_edge']:+,.1f} / {p['q_err_other']:+,.1f}" if "q_err_edge" in p else "-"]
             q = _q_path(m["q_mean"], m["epoch"])
         else:
             probe, q = ["-"] * 5, "-"
-        rows.append(f"| {d.name} | {spec['epochs']} | {score} | " + " | ".join(probe) + f" | {q} |")
+        rows.append(f"| {run['name']} | {run['spec']['epochs']} | {score} | " + " | ".join(probe) + f" | {q} |")
     return "\n".join(rows) + "\n"

@@ -16,8 +16,9 @@ exits 1 (a test runs it, so an archive change without its doc change fails CI). 
 - `--verdicts --findings`: the README's findings counted, each claim checked (agents.study_findings);
 - `--verdicts --compare A B`: two settings side by side (compare_table; A, B shell patterns, quoted as in a shell);
 - `--summarize GROUP`: that study group's table of `--summarize` (agents.reproduce.summarize);
-- `eor train --summarize [--archive-dir DIR]`: the offline (MuJoCo) archive, results/offline/ by default, as
-  `eor train --summarize` prints it (agents.offline_archive.offline_table; docs/offline.md).
+- `eor train --summarize [--findings] [--archive-dir DIR]`: the offline (MuJoCo) archive, results/offline/ by
+  default, as `eor train --summarize` prints it (agents.offline_archive.offline_table; docs/offline.md), or the
+  README's MuJoCo findings checked over it (agents.offline_findings).
 
 Everything outside the blocks is left as it is: the hand-written rows of runs made before the archive existed
 stay beside the generated ones, in tables under a line starting "Earlier rows, not in the archive". When a rerun
@@ -84,14 +85,18 @@ def render(source: str, archive: Path, memo: dict | None = None) -> str:
         if words[1] not in sections:
             raise ValueError(f"--summarize has no group {words[1]!r} under {archive} (groups: {', '.join(sections)})")
         return sections[words[1]]
-    if words[:3] == ["eor", "train", "--summarize"] and (len(words) == 3 or len(words) == 5
-                                                          and words[3] == "--archive-dir"):
+    if words[:3] == ["eor", "train", "--summarize"]:
         from .offline_archive import ARCHIVE as OFFLINE
         from .offline_archive import offline_table
-        return offline_table(Path(words[4]) if len(words) == 5 else OFFLINE)
+        from .offline_findings import findings_table
+        rest, table = words[3:], offline_table
+        if rest[:1] == ["--findings"]:
+            rest, table = rest[1:], findings_table
+        if rest == [] or len(rest) == 2 and rest[0] == "--archive-dir":
+            return table(Path(rest[1]) if rest else OFFLINE)
     raise ValueError(f"unknown generated-block source {source!r}: one of '--verdicts', '--verdicts --grid', "
                      "'--verdicts --findings', '--verdicts --compare A B', '--summarize GROUP', "
-                     "'eor train --summarize [--archive-dir DIR]'")
+                     "'eor train --summarize [--findings] [--archive-dir DIR]'")
 
 
 def _sections(summary: str) -> list[tuple[str, str]]:

@@ -70,6 +70,9 @@ def add_parser(subparsers, command: str) -> None:
                         "default 1000) and an evaluation (--eval-episodes, default 100) measured now")
     p.add_argument("--archive-dir", default="results/offline", help="where --archive writes and --summarize reads")
     p.add_argument("--summarize", action="store_true", help="only print the runs in --archive-dir as one table")
+    p.add_argument("--findings", action="store_true",
+                   help="with --summarize: the README's MuJoCo findings checked over the archive "
+                        "(agents.offline_findings)")
     p.set_defaults(func=_run)
 
 
@@ -98,7 +101,11 @@ def _archive(args) -> int:
     if args.summarize:
         if not Path(args.archive_dir).is_dir():
             raise SystemExit(f"--summarize: no archive at {args.archive_dir}")
-        print(offline_table(args.archive_dir), end="")
+        if args.findings:
+            from .offline_findings import findings_table
+            print(findings_table(args.archive_dir), end="")
+        else:
+            print(offline_table(args.archive_dir), end="")
         return 0
     if args.probe_starts == 0:
         raise SystemExit("--archive: needs --probe-starts >= 1 (the archived probe.json is measured with them)")
@@ -115,6 +122,8 @@ def _archive(args) -> int:
 def _run(args) -> int:
     from .offline import OfflineSpec, final_scores, train_offline
 
+    if args.findings and not args.summarize:
+        raise SystemExit("--findings goes with --summarize")
     if args.json and not args.probe:
         raise SystemExit("--json goes with --probe (it writes the probes)")
     views = [flag for flag, on in (("--probe", args.probe), ("--plot", args.plot), ("--archive", args.archive),

@@ -104,3 +104,24 @@ def test_the_table_and_the_cli(runs, tmp_path, capsys):
     assert "separate commands" in capsys.readouterr().err
     assert main(["train", "--archive", str(tmp_path / "nothing"), "--archive-dir", str(dst)]) == 2
     assert "--archive: " in capsys.readouterr().err
+
+
+def test_findings_count_the_archived_runs_and_a_claim_needs_a_run(runs, tmp_path, capsys):
+    from agents.offline_findings import FINDINGS, finding_counts, findings_table
+    from eor_envs.cli import main
+
+    oracle, bc = runs
+    dst = tmp_path / "archive"
+    archive_offline([oracle, bc], dst, probe_starts=4, episodes=2)
+    probe = json.loads((dst / oracle.name / "probe.json").read_text())
+    counts = {c["finding"].key: c for c in finding_counts(dst)}
+    assert set(counts) == {f.key for f in FINDINGS} and all(c["n"] == 1 for c in counts.values())  # BC: none
+    want = probe["q_err_edge"] > probe["q_err_other"]
+    assert counts["M3"]["passed"] == int(want) and counts["M3"]["holds"] == want
+    bc_score = json.loads((dst / bc.name / "evaluation.json").read_text())["normalized_scores"][0]
+    oracle_score = json.loads((dst / oracle.name / "evaluation.json").read_text())["normalized_scores"][0]
+    assert counts["M5"]["holds"] == (np.mean(oracle_score) < np.mean(bc_score))
+    (dst / oracle.name / "evaluation.json").unlink()  # no longer an archived run: nothing behind the claims
+    assert not any(c["holds"] for c in finding_counts(dst)) and "| 0 of 0 | **no** |" in findings_table(dst)
+    assert main(["train", "--summarize", "--findings", "--archive-dir", str(dst)]) == 0
+    assert capsys.readouterr().out == findings_table(dst)

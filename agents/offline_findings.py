@@ -1,0 +1,82 @@
+"""The README's MuJoCo findings as checks over the offline archive (results/offline/), as agents.study_findings does
+for the grid world: each finding names the archived runs it speaks of, a per-run test, and what the README says
+(every such run passes it). `findings_table` prints each with how many archived runs pass and whether the claim
+holds; the README's table is a generated block (`<!-- generated: eor train --summarize --findings -->`, refreshed
+by `make study-docs`) and a test fails when a newly archived run breaks a claim, so the words change with the data.
+A finding over no archived run does not hold: a claim needs a run behind it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .offline import MODEL_BASED
+from .offline_archive import ARCHIVE, archived_runs, k_error
+
+
+@dataclass(frozen=True)
+class OfflineFinding:
+    key: str  # the row's name, cited by the README's prose
+    runs: str  # which archived runs, in words
+    match: Callable[[dict], bool]  # an archived run (agents.offline_archive.archived_runs) -> whether it is one
+    test: Callable[[dict, list[dict]], bool]  # the claim for one run (and every archived run, for comparisons)
+    says: str  # what the README says of every matching run
+
+
+def _algo(*algos: str) -> Callable[[dict], bool]:
+    return lambda run: run["spec"]["algo"] in algos
+
+
+def _peak_over_true(run: dict) -> float:
+    """The critic's highest mean Q over training over the true value of the final policy at the data."""
+    return float(np.nanmax(run["metrics"]["q_mean"])) / run["probe"]["true_value_mean"]
+
+
+def _bc_score(runs: list[dict]) -> float:
+    """BC's mean score over its archived seeds (nan without any: every comparison with it is then False)."""
+    scores = [r["score"] for r in runs if r["spec"]["algo"] == "bc"]
+    return float(np.mean(scores)) if scores else float("nan")
+
+
+FINDINGS = (
+    OfflineFinding("M1", "Oracle (SAC N = 2 on rollouts in the true simulator)", _algo("oracle"),
+                   lambda r, _: _peak_over_true(r) >= 10,
+                   "its critic's highest mean Q is at least 10x the true value of its final policy at the data"),
+    OfflineFinding("M2", "every model-based run (Oracle, MOPO, MBPO, RAVL)", _algo(*MODEL_BASED),
+                   lambda r, _: k_error(r["probe"]) > r["probe"]["q_error_mean"],
+                   "the error is larger at the states k steps on, where rollouts end, than at the data"),
+    OfflineFinding("M3", "every model-based run", _algo(*MODEL_BASED),
+                   lambda r, _: r["probe"]["q_err_edge"] > r["probe"]["q_err_other"],
+                   "the error is larger at the buffer's edge-of-reach next states than at its other next states"),
+    OfflineFinding("M4", "every model-based run", _algo(*MODEL_BASED),
+                   lambda r, _: r["probe"]["var_edge"] > r["probe"]["var_other"],
+                   "the critics disagree more (ensemble variance) at the buffer's edge-of-reach next states"),
+    OfflineFinding("M5", "every model-based run", _algo(*MODEL_BASED), lambda r, runs: r["score"] < _bc_score(runs),
+                   "its score (100 episodes) is below BC's mean over BC's archived seeds"),
+)
+
+
+def finding_counts(archive: str | Path = ARCHIVE) -> list[dict]:
+    """Per finding: `finding`, `n` (archived runs it speaks of), `passed` (of those, the ones its test passes),
+    `holds` (n >= 1 and every one passed)."""
+    runs = archived_runs(archive)
+    out = []
+    for f in FINDINGS:
+        matched = [r for r in runs if f.match(r)]
+        passed = sum(bool(f.test(r, runs)) for r in matched)
+        out.append({"finding": f, "n": len(matched), "passed": passed,
+                    "holds": bool(matched) and passed == len(matched)})
+    return out
+
+
+def findings_table(archive: str | Path = ARCHIVE) -> str:
+    rows = ["| row | runs | archived runs | the README says of each | runs it holds for | holds |", "|" + "---|" * 6]
+    for c in finding_counts(archive):
+        f = c["finding"]
+        rows.append(f"| {f.key} | {f.runs} | {c['n']} | {f.says} | {c['passed']} of {c['n']} | "
+                    f"{'yes' if c['holds'] else '**no**'} |")
+    return "\n".join(rows) + "\n"
