@@ -44,8 +44,11 @@ def _bc_score(runs: list[dict]) -> float:
 
 FINDINGS = (
     OfflineFinding("M1", "Oracle (SAC N = 2 on rollouts in the true simulator)", _algo("oracle"),
-                   lambda r, _: _peak_over_true(r) >= 10,
-                   "its critic's highest mean Q is at least 10x the true value of its final policy at the data"),
+                   lambda r, _: _peak_over_true(r) >= 30,
+                   "its critic's highest mean Q is at least 30x the true value of its final policy at the data"),
+    OfflineFinding("M1a", "MOPO (lambda = 1, the learned model)", _algo("mopo"),
+                   lambda r, _: float(np.nanmax(r["metrics"]["q_mean"])) < 300,
+                   "its critic's mean Q stays below 300 at every epoch"),
     OfflineFinding("M2", "every model-based run (Oracle, MOPO, MBPO, RAVL)", _algo(*MODEL_BASED),
                    lambda r, _: k_error(r["probe"]) > r["probe"]["q_error_mean"],
                    "the error is larger at the states k steps on, where rollouts end, than at the data"),

@@ -124,11 +124,14 @@ def test_oracle_env_vs_raw_rollout_vs_gymnasium(benchmark, pool_states, n):
     obs, _, term, trunc, info = benchmark.pedantic(rollouts, setup=setup, rounds=3, iterations=1)
     assert np.isfinite(obs).all() and not info["diverged"].any()
     # the raw call the env is timed against makes the same transitions: its final states equal the env's for
-    # every rollout that did not terminate (a terminated one stays frozen in the env, the raw call goes on)
+    # every rollout that did not terminate (a terminated one stays frozen in the env, the raw call goes on), up to
+    # the warm start: the raw call carries it across its 20 physics steps, the oracle starts each env step from
+    # zero (docs/mujoco.md), which over 5 steps moves a few states in 10,000 by up to ~1e-7 (measured 8e-8 at 10,000
+    # starts, 2026-12-20; the smoke run's 100 starts stay within 1e-9)
     spec, going = get_task(TASK), ~term
     raw_final = raw()[:, -1, 1:1 + spec.nq + spec.nv]
     assert going.any()
-    np.testing.assert_allclose(env.states[going], raw_final[going], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(env.states[going], raw_final[going], rtol=0, atol=1e-6)
     # Rates per simulated transition on both sides (the raw call simulates all n * K; crediting the env with
     # n * K too overstated it by the ~10 % of steps its terminated rollouts skip)
     seconds = benchmark.stats.stats.median if not benchmark.disabled else _timed(rollouts)

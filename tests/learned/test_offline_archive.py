@@ -115,7 +115,8 @@ def test_findings_count_the_archived_runs_and_a_claim_needs_a_run(runs, tmp_path
     archive_offline([oracle, bc], dst, probe_starts=4, episodes=2)
     probe = json.loads((dst / oracle.name / "probe.json").read_text())
     counts = {c["finding"].key: c for c in finding_counts(dst)}
-    assert set(counts) == {f.key for f in FINDINGS} and all(c["n"] == 1 for c in counts.values())  # BC: none
+    assert set(counts) == {f.key for f in FINDINGS}
+    assert {k: c["n"] for k, c in counts.items()} == {k: 0 if k == "M1a" else 1 for k in counts}  # MOPO, BC: none
     want = probe["q_err_edge"] > probe["q_err_other"]
     assert counts["M3"]["passed"] == int(want) and counts["M3"]["holds"] == want
     bc_score = json.loads((dst / bc.name / "evaluation.json").read_text())["normalized_scores"][0]

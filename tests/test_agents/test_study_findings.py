@@ -89,9 +89,20 @@ def test_every_readme_claim_holds_over_the_archive_and_its_table_is_current():
               f"{c['finding'].verdict})" for c in finding_counts(ARCHIVE) if not c["holds"]]
     assert not broken, f"README claims no longer backed by results/gridworld: {broken}"
     readme = REPO / "README.md"
-    assert ["--verdicts --findings"] == [s for s, _, _ in blocks(readme.read_text())]
+    sources = [s for s, _, _ in blocks(readme.read_text())]
+    assert sources == ["--verdicts --findings", "eor train --summarize --findings"]
     assert refresh(readme, ARCHIVE, check=True) == ([], 0), "run `make study-docs` after archiving runs"
     assert len(FINDINGS) == len({f.key for f in FINDINGS})
+
+
+def test_every_readme_mujoco_claim_holds_over_the_offline_archive():
+    """The README's MuJoCo findings (agents/offline_findings.py) over results/offline: a newly archived run that
+    breaks one fails here; change the README's words with the data."""
+    from agents.offline_findings import finding_counts
+
+    broken = [f"{c['finding'].key}: {c['finding'].runs} ({c['passed']} of {c['n']})"
+              for c in finding_counts() if not c["holds"]]
+    assert not broken, f"README MuJoCo claims no longer backed by results/offline: {broken}"
 
 
 def test_the_table_counts_the_study_runs_archived(tmp_path):
