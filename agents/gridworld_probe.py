@@ -27,7 +27,7 @@ from eor_envs.gridworld.values import policy_q_value
 
 from .common.checkpoint import load_checkpoint
 from .gridworld import GridRunSpec
-from .sac import SAC, SACConfig, critic_action_gradients
+from .sac import SAC, critic_action_gradients
 
 FRACTIONS = (0.0, 0.25, 0.5, 0.75, 1.0)
 
@@ -59,10 +59,7 @@ def load_run_agent(run_dir: str | Path) -> tuple[SAC, dict, int]:
     state = _load(run_dir / "checkpoint.pt")
     if not isinstance(state, dict) or "agent" not in state.get("mbpo", {}):
         raise ValueError(f"{run_dir / 'checkpoint.pt'} is not a grid-world run checkpoint (no mbpo.agent)")
-    sac_state = state["mbpo"]["agent"]
-    agent = SAC(SACConfig(**{**sac_state["config"], "device": "cpu"}), seed=0)
-    agent.load_state_dict(sac_state)
-    return agent, read_json(spec_path), int(state["mbpo"]["epoch"])
+    return SAC.from_state_dict(state["mbpo"]["agent"]), read_json(spec_path), int(state["mbpo"]["epoch"])
 
 
 def probe(agent: SAC, params: GridWorldParams, fractions=FRACTIONS) -> dict[str, np.ndarray]:

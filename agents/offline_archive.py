@@ -57,7 +57,7 @@ def _networks(run_dir: Path, epochs: int) -> bytes:
     """critics.pt's bytes: the run's own file, or the final networks taken from its checkpoint (runs trained
     before `eor train` wrote critics.pt)."""
     from .common.checkpoint import load_checkpoint
-    from .sac import SAC, SACConfig
+    from .sac import SAC
 
     if (run_dir / "critics.pt").is_file():
         data = (run_dir / "critics.pt").read_bytes()
@@ -68,9 +68,7 @@ def _networks(run_dir: Path, epochs: int) -> bytes:
     state = load_checkpoint(run_dir / "checkpoint.pt")["mbpo"]
     if int(state["epoch"]) != epochs:
         raise ValueError(f"{run_dir}/checkpoint.pt is of epoch {state['epoch']}, not the last epoch {epochs}")
-    agent = SAC(SACConfig(**{**state["agent"]["config"], "device": "cpu"}), seed=0)
-    agent.load_state_dict(state["agent"])
-    return _torch_bytes(agent.networks_file(epoch=epochs, run=run_dir.name))
+    return _torch_bytes(SAC.from_state_dict(state["agent"]).networks_file(epoch=epochs, run=run_dir.name))
 
 
 def _probe(run_dir: Path, epochs: int, starts: int) -> dict:

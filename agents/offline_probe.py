@@ -184,7 +184,7 @@ def probe_run(run_dir: str | Path, starts: int = 1000, horizon: int = 500, seed:
     buffer is gone, so the buffer's edge-of-reach columns are left out (the archive's probe.json has them)."""
     from agents.common.buffer import EpochReplayBuffer
     from agents.common.checkpoint import load_checkpoint
-    from agents.sac import SAC, SACConfig
+    from agents.sac import SAC
 
     run_dir = Path(run_dir)
     spec = read_json(run_dir / "spec.json")
@@ -197,8 +197,7 @@ def probe_run(run_dir: str | Path, starts: int = 1000, horizon: int = 500, seed:
         probe = probe_agent(agent, spec["dataset_id"], starts=starts, horizon=horizon, seed=seed, rollout_length=k)
         return {"run": run_dir.name, "epoch": int(networks["meta"]["epoch"]), **probe}
     state = load_checkpoint(run_dir / "checkpoint.pt")["mbpo"]
-    agent = SAC(SACConfig(**{**state["agent"]["config"], "device": "cpu"}), seed=0)
-    agent.load_state_dict(state["agent"])
+    agent = SAC.from_state_dict(state["agent"])
     k = spec.get("hyperparameters", {}).get("rollout_length")
     probe = probe_agent(agent, spec["dataset_id"], starts=starts, horizon=horizon, seed=seed, rollout_length=k)
     if k is not None:  # a model-based run: its checkpoint holds the rollout buffer

@@ -312,6 +312,13 @@ class SAC:
             agent.log_alpha.copy_(state["log_alpha"])
         return agent
 
+    @classmethod
+    def from_state_dict(cls, state: dict, device: str = "cpu") -> SAC:
+        """An agent restored from `state_dict()` (as a checkpoint holds it), built from the config it carries."""
+        agent = cls(SACConfig(**{**state["config"], "device": device}), seed=0)
+        agent.load_state_dict(state)
+        return agent
+
     def state_dict(self) -> dict:
         return {
             "config": asdict(self.config), "actor": self.actor.state_dict(),
