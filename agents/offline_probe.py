@@ -191,20 +191,18 @@ def probe_run(run_dir: str | Path, starts: int = 1000, horizon: int = 500, seed:
     if spec.get("algo") == "bc":
         raise ValueError(f"{run_dir} is a BC run: it has no critic to probe")
     if not (run_dir / "checkpoint.pt").is_file() and (run_dir / "critics.pt").is_file():
-        networks = load_checkpoint(run_dir / "critics.pt")
-        agent = SAC.from_networks_file(networks)
-        k = spec.get("hyperparameters", {}).get("rollout_length")
-        probe = probe_agent(agent, spec["dataset_id"], starts=starts, horizon=horizon, seed=seed, rollout_length=k)
-        return {"run": run_dir.name, "epoch": int(networks["meta"]["epoch"]), **probe}
-    state = load_checkpoint(run_dir / "checkpoint.pt")["mbpo"]
-    agent = SAC.from_state_dict(state["agent"])
+        networks, state = load_checkpoint(run_dir / "critics.pt"), None
+        agent, epoch = SAC.from_networks_file(networks), int(networks["meta"]["epoch"])
+    else:
+        state = load_checkpoint(run_dir / "checkpoint.pt")["mbpo"]
+        agent, epoch = SAC.from_state_dict(state["agent"]), int(state["epoch"])
     k = spec.get("hyperparameters", {}).get("rollout_length")
     probe = probe_agent(agent, spec["dataset_id"], starts=starts, horizon=horizon, seed=seed, rollout_length=k)
-    if k is not None:  # a model-based run: its checkpoint holds the rollout buffer
+    if k is not None and state is not None:  # a model-based run's checkpoint holds the rollout buffer
         buffer = EpochReplayBuffer(agent.config.obs_dim, agent.config.act_dim, state["buffer"]["retain_epochs"])
         buffer.load_state_dict(state["buffer"])
         probe.update(probe_buffer(agent, buffer.arrays(), spec["dataset_id"], starts, horizon, seed))
-    return {"run": run_dir.name, "epoch": int(state["epoch"]), **probe}
+    return {"run": run_dir.name, "epoch": epoch, **probe}
 
 
 def format_probe(p: dict) -> str:
