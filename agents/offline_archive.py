@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from eor_envs.atomic import atomic_replace_dir, read_json
+from eor_envs.atomic import atomic_replace_dir, directory_lock, read_json
 
 ARCHIVE = Path("results/offline")
 COPIED = ("spec.json", "metrics.csv", "policy.pt")
@@ -119,8 +119,9 @@ def archive_offline(run_dirs, archive: str | Path = ARCHIVE, probe_starts: int =
             files["probe.json"] = (json.dumps(_probe(run_dir, epochs, probe_starts), indent=1) + "\n").encode()
         files["evaluation.json"] = (json.dumps(_evaluation(run_dir, spec, episodes), indent=1) + "\n").encode()
         prepared.append((run_dir.name, files))
-    for name, files in prepared:  # only once every run passed
-        atomic_replace_dir(Path(archive) / name, files)
+    with directory_lock(archive):  # only once every run passed; one archiver at a time (they share .archive-tmp/)
+        for name, files in prepared:
+            atomic_replace_dir(Path(archive) / name, files)
     return [Path(archive) / name for name, _ in prepared]
 
 
@@ -173,3 +174,30 @@ def offline_table(archive: str | Path = ARCHIVE) -> str:
             probe, q = ["-"] * 5, "-"
         rows.append(f"| {run['name']} | {run['spec']['epochs']} | {score} | " + " | ".join(probe) + f" | {q} |")
     return "\n".join(rows) + "\n"
+
+
+def submission_checks(archive: str | Path = ARCHIVE, submissions_dir: str | Path = "leaderboard/submissions"
+                      ) -> tuple[int, list[str]]:
+    """The leaderboard against the archive: for every archived run and every submission of the same agent (the
+    algorithm's first word, e.g. "Oracle (SAC N=2, ...)" -> oracle), dataset and gradient steps (epochs x updates)
+    that lists the run's seed, that seed's returns must equal evaluation.json's (to a relative 1e-6: the BC runs were
+    re-evaluated after their submission, to 1e-8). Returns (pairs compared, one message per disagreement)."""
+    from eor_envs.leaderboard.schema import load_submissions
+
+    subs = load_submissions(submissions_dir)
+    compared, problems = 0, []
+    for run in archived_runs(archive):
+        spec, ev = run["spec"], run["evaluation"]
+        steps = int(spec["epochs"]) * int(spec["updates_per_epoch"])
+        for sub in subs:
+            agent = sub["algorithm"].split("(")[0].split()[0].lower()
+            if (agent, sub["dataset_id"], sub["training_budget"]["gradient_steps"]) != (
+                    spec["algo"], spec["dataset_id"], steps) or int(spec["seed"]) not in sub["seeds"]:
+                continue
+            compared += 1
+            theirs = np.asarray(sub["returns"][sub["seeds"].index(int(spec["seed"]))], dtype=float)
+            ours = np.asarray(ev["returns"][0], dtype=float)
+            if theirs.shape != ours.shape or not np.allclose(theirs, ours, rtol=1e-6, atol=0.0):
+                problems.append(f"{run['name']}: its evaluation.json's returns differ from seed {spec['seed']}'s in "
+                                f"the submission {sub['algorithm']!r} ({sub['dataset_id']})")
+    return compared, problems

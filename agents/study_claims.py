@@ -11,7 +11,6 @@ stale even when its pid has been reused (after a reboot, or by an unrelated proc
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import json
 import os
 import socket
@@ -19,9 +18,9 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-from .gridworld import GridRunSpec
+from eor_envs.atomic import directory_lock
 
-LOCK_NAME = ".claims.lock"
+from .gridworld import GridRunSpec
 
 
 def epochs_done(run_dir: Path) -> int:
@@ -96,16 +95,9 @@ def _is_mine(claim: Path) -> bool:
 
 
 # ----------------------------------------------------------------------------- claiming
-@contextlib.contextmanager
-def claims_lock(out: Path) -> Iterator[None]:
-    """Exclusive access to the claims under `out` (one lock file; held for milliseconds)."""
-    out.mkdir(parents=True, exist_ok=True)
-    with open(out / LOCK_NAME, "a") as f:
-        fcntl.flock(f, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(f, fcntl.LOCK_UN)
+def claims_lock(out: Path):
+    """Exclusive access to the claims under `out` (held for milliseconds; the archivers take the same lock)."""
+    return directory_lock(out)
 
 
 def _write_claim(claim: Path) -> None:

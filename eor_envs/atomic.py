@@ -8,6 +8,7 @@ never half of one.
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import json
 import os
 import shutil
@@ -96,6 +97,24 @@ def atomic_torch_save(obj, path: str | os.PathLike) -> Path:
             f.flush()
             os.fsync(f.fileno())
     return Path(path)
+
+
+LOCK_NAME = ".claims.lock"  # git-ignored; the grid study's workers and both run archivers lock this file
+
+
+@contextmanager
+def directory_lock(directory: str | os.PathLike) -> Iterator[None]:
+    """Exclusive access to `directory` among processes that take this lock (`flock` on its LOCK_NAME file; made
+    with the directory if it is missing): the grid study's claims, and each archiver's swaps, which share
+    `.archive-tmp/`."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    with open(directory / LOCK_NAME, "a") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
 
 
 def atomic_replace_dir(target: str | os.PathLike, files: dict[str, bytes]) -> None:

@@ -126,3 +126,54 @@ def test_findings_count_the_archived_runs_and_a_claim_needs_a_run(runs, tmp_path
     assert not any(c["holds"] for c in finding_counts(dst)) and "| 0 of 0 | **no** |" in findings_table(dst)
     assert main(["train", "--summarize", "--findings", "--archive-dir", str(dst)]) == 0
     assert capsys.readouterr().out == findings_table(dst)
+
+
+def test_the_leaderboard_is_checked_against_the_archived_evaluations(runs, tmp_path):
+    from agents.offline_archive import submission_checks
+    from eor_envs.cli import main
+
+    oracle, _ = runs
+    dst, subs = tmp_path / "archive", tmp_path / "subs"
+    (archived,) = archive_offline([oracle], dst, probe_starts=4, episodes=2)
+    assert main(["submit", "--results", str(archived / "evaluation.json"), "--algorithm", "Oracle (tiny)",
+                 "--track", "mujoco-oracle", "--code-version", "git:test", "--gradient-steps", "10",
+                 "--rollouts-collected", "32", "--dynamics", "true", "--hardware", "CPU",
+                 "--submissions-dir", str(subs)]) == 0
+    assert submission_checks(dst, subs) == (1, [])  # 2 epochs x 5 updates, seed 0: the same returns
+    ev = json.loads((archived / "evaluation.json").read_text())
+    ev["returns"][0][1] += 1e-3
+    (archived / "evaluation.json").write_text(json.dumps(ev))
+    compared, problems = submission_checks(dst, subs)
+    assert compared == 1 and problems == [f"{oracle.name}: its evaluation.json's returns differ from seed 0's in "
+                                          f"the submission 'Oracle (tiny)' ({DATASET_ID})"]
+    spec = json.loads((archived / "spec.json").read_text())
+    (archived / "spec.json").write_text(json.dumps({**spec, "epochs": 3}))  # another budget: not that submission's
+    assert submission_checks(dst, subs) == (0, [])
+
+
+def test_the_archive_is_written_under_the_lock_the_grid_archiver_takes(runs, tmp_path, monkeypatch):
+    import contextlib
+
+    import agents.offline_archive as archive_module
+    from eor_envs import atomic
+
+    oracle, bc = runs
+    events = []
+
+    @contextlib.contextmanager
+    def spy_lock(directory):
+        with atomic.directory_lock(directory):
+            events.append(("lock", directory))
+            yield
+            events.append(("unlock", directory))
+
+    def spy_replace(target, files):
+        events.append(("write", target.name))
+        atomic.atomic_replace_dir(target, files)
+
+    monkeypatch.setattr(archive_module, "directory_lock", spy_lock)
+    monkeypatch.setattr(archive_module, "atomic_replace_dir", spy_replace)
+    dst = tmp_path / "archive"
+    archive_offline([oracle, bc], dst, probe_starts=4, episodes=2)
+    assert events == [("lock", dst), ("write", oracle.name), ("write", bc.name), ("unlock", dst)]
+    assert (dst / atomic.LOCK_NAME).is_file()

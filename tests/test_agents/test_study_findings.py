@@ -123,3 +123,13 @@ def test_the_table_counts_the_study_runs_archived(tmp_path):
     assert study_progress(tmp_path) == (1, len(specs))
     assert (f"The archive holds 1 of the {len(specs)} runs of `--preset study`; the other {len(specs) - 1} are "
             "listed by") in findings_table(tmp_path, FINDINGS[:1])
+
+
+def test_the_leaderboard_submissions_agree_with_the_offline_archive():
+    """Each archived MuJoCo run's 100 evaluation returns are those its leaderboard submission records (the
+    submissions came first; the archive reran them): the two records of one run cannot drift apart."""
+    from agents.offline_archive import submission_checks
+
+    compared, problems = submission_checks(REPO / "results/offline", REPO / "leaderboard/submissions")
+    assert not problems
+    assert compared >= 6  # Oracle s0, s1, MOPO s0 and BC's 3 seeds each have a submission
