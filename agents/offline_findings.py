@@ -36,6 +36,25 @@ def _peak_over_true(run: dict) -> float:
     return float(np.nanmax(run["metrics"]["q_mean"])) / run["probe"]["true_value_mean"]
 
 
+def _over_training(run: dict, column: str) -> tuple[int, int]:
+    """(probes over training, of them those where `column`_edge > `column`_other): the buffer probe every
+    `eval_every` epochs (metrics.csv); (0, 0) for a run trained without it."""
+    m = run["metrics"]
+    if f"{column}_edge" not in m:
+        return 0, 0
+    edge, other = np.asarray(m[f"{column}_edge"], dtype=float), np.asarray(m[f"{column}_other"], dtype=float)
+    ok = np.isfinite(edge) & np.isfinite(other)
+    return int(ok.sum()), int((edge[ok] > other[ok]).sum())
+
+
+def _most(counts: tuple[int, int]) -> bool:
+    return counts[0] > 0 and counts[1] > counts[0] / 2
+
+
+def _all_but_one(counts: tuple[int, int]) -> bool:
+    return counts[0] > 0 and counts[1] >= counts[0] - 1
+
+
 def _bc_score(runs: list[dict]) -> float:
     """BC's mean score over its archived seeds (nan without any: every comparison with it is then False)."""
     scores = [r["score"] for r in runs if r["spec"]["algo"] == "bc"]
@@ -58,6 +77,13 @@ FINDINGS = (
     OfflineFinding("M4", "every model-based run", _algo(*MODEL_BASED),
                    lambda r, _: r["probe"]["var_edge"] > r["probe"]["var_other"],
                    "the critics disagree more (ensemble variance) at the buffer's edge-of-reach next states"),
+    OfflineFinding("M3t", "every model-based run", _algo(*MODEL_BASED),
+                   lambda r, _: _most(_over_training(r, "q_err")),
+                   "over training (the buffer probe every 5 epochs), the error is larger at the buffer's edge-of-reach "
+                   "next states at most of its probes"),
+    OfflineFinding("M4t", "every model-based run", _algo(*MODEL_BASED),
+                   lambda r, _: _all_but_one(_over_training(r, "var")),
+                   "over training, the critics disagree more at those states at all of its probes but at most one"),
     OfflineFinding("M5", "every model-based run", _algo(*MODEL_BASED), lambda r, runs: r["score"] < _bc_score(runs),
                    "its score (100 episodes) is below BC's mean over BC's archived seeds"),
 )

@@ -119,6 +119,11 @@ def test_findings_count_the_archived_runs_and_a_claim_needs_a_run(runs, tmp_path
     assert {k: c["n"] for k, c in counts.items()} == {k: 0 if k == "M1a" else 1 for k in counts}  # MOPO, BC: none
     want = probe["q_err_edge"] > probe["q_err_other"]
     assert counts["M3"]["passed"] == int(want) and counts["M3"]["holds"] == want
+    from agents.gridworld_plots import read_metrics
+    m = read_metrics(dst / oracle.name)
+    edge, other = np.asarray(m["q_err_edge"]), np.asarray(m["q_err_other"])
+    assert np.isfinite(edge).sum() == 2  # a probe at each of the 2 epochs (eval_every 1)
+    assert counts["M3t"]["passed"] == int((edge > other).sum() == 2)  # "most" of 2 probes is both
     bc_score = json.loads((dst / bc.name / "evaluation.json").read_text())["normalized_scores"][0]
     oracle_score = json.loads((dst / oracle.name / "evaluation.json").read_text())["normalized_scores"][0]
     assert counts["M5"]["holds"] == (np.mean(oracle_score) < np.mean(bc_score))
