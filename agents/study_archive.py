@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from eor_envs.atomic import atomic_replace_dir, read_json
+from eor_envs.atomic import atomic_replace_dir, directory_lock, read_json
 
 from .gridworld import GridRunSpec
 
@@ -20,14 +20,14 @@ def archive_runs(src: Path, dst: Path, finished_only: bool = False, names: set[s
     finished_only: skip runs short of their planned epochs and runs a live worker has claimed (a study
     worker's directory while it trains), so archiving beside running workers copies only what is done.
     names: only these run directories (`--archive ... --only PATTERN`); None: all."""
-    from .study_claims import claim_alive, claims_lock, is_finished
+    from .study_claims import claim_alive, is_finished
 
     src, dst = Path(src), Path(dst)
     if dst.resolve() == src.resolve():
         raise ValueError(f"the archive {dst} is the run directory {src} itself: archiving there would replace "
                          "each run by its copy without checkpoint.pt; give another --archive directory")
     chosen = []
-    with claims_lock(dst):  # one archiver at a time per archive (their swaps share .archive-tmp/)
+    with directory_lock(dst):  # one archiver at a time per archive (their swaps share .archive-tmp/)
         for d in sorted(p for p in src.iterdir()
                         if (p / "metrics.csv").is_file() and (p / "spec.json").is_file()
                         and (names is None or p.name in names)):

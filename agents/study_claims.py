@@ -95,11 +95,6 @@ def _is_mine(claim: Path) -> bool:
 
 
 # ----------------------------------------------------------------------------- claiming
-def claims_lock(out: Path):
-    """Exclusive access to the claims under `out` (held for milliseconds; the archivers take the same lock)."""
-    return directory_lock(out)
-
-
 def _write_claim(claim: Path) -> None:
     fd, tmp = tempfile.mkstemp(dir=claim.parent, prefix=".claim-")
     with os.fdopen(fd, "w") as f:
@@ -112,7 +107,7 @@ def try_claim(out: Path, spec: GridRunSpec) -> bool:
     """Claim `spec`'s run unless a live process holds it or it is finished (checked under the lock, so a run
     another worker just finished is not trained again)."""
     run_dir = out / spec.run_name
-    with claims_lock(out):
+    with directory_lock(out):  # held for milliseconds; the archivers take the same lock
         claim = run_dir / "claim"
         if is_finished(run_dir, spec) or (claim.exists() and claim_alive(claim)):
             return False
@@ -129,7 +124,7 @@ def claim_next(out: Path, specs: list[GridRunSpec]) -> GridRunSpec | None:
 def release(out: Path, spec: GridRunSpec) -> None:
     """Drop this process's claim on `spec` (another process's claim is left alone)."""
     claim = out / spec.run_name / "claim"
-    with claims_lock(out):
+    with directory_lock(out):
         if _is_mine(claim):
             claim.unlink(missing_ok=True)
 
@@ -139,7 +134,7 @@ def holding(out: Path, spec: GridRunSpec) -> Iterator[None]:
     """Train `spec` outside the study's workers (`--preset paper`, `make demo`) without sharing its directory
     with one: claim it for the duration, or refuse if a live worker holds it."""
     run_dir, claim = out / spec.run_name, out / spec.run_name / "claim"
-    with claims_lock(out):
+    with directory_lock(out):
         if claim.exists() and claim_alive(claim) and not _is_mine(claim):
             raise RuntimeError(f"{run_dir} is being trained by another process ({claim.read_text().strip()}); "
                                "wait for it or stop it")
