@@ -155,6 +155,17 @@ def k_error(probe: dict) -> float:
     return probe.get("q_estimate_k_mean", math.nan) - probe.get("true_value_k_mean", math.nan)
 
 
+def edge_over_other(metrics: dict, column: str) -> tuple[int, int]:
+    """(probes over training, of them those where `column`_edge > `column`_other) in a run's metrics.csv columns:
+    the buffer probe every `eval_every` epochs; (0, 0) for a run trained without it."""
+    if f"{column}_edge" not in metrics:
+        return 0, 0
+    edge = np.asarray(metrics[f"{column}_edge"], dtype=float)
+    other = np.asarray(metrics[f"{column}_other"], dtype=float)
+    ok = np.isfinite(edge) & np.isfinite(other)
+    return int(ok.sum()), int((edge[ok] > other[ok]).sum())
+
+
 def offline_table(archive: str | Path = ARCHIVE) -> str:
     """One markdown row per archived run: budget, the 100-episode score, the final probe (critic and true value at
     the data, the error there and k steps on, at the buffer's edge-of-reach vs other next states) and the critic's

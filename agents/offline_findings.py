@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .offline import MODEL_BASED
-from .offline_archive import ARCHIVE, archived_runs, k_error
+from .offline_archive import ARCHIVE, archived_runs, edge_over_other, k_error
 
 
 @dataclass(frozen=True)
@@ -34,17 +34,6 @@ def _algo(*algos: str) -> Callable[[dict], bool]:
 def _peak_over_true(run: dict) -> float:
     """The critic's highest mean Q over training over the true value of the final policy at the data."""
     return float(np.nanmax(run["metrics"]["q_mean"])) / run["probe"]["true_value_mean"]
-
-
-def _over_training(run: dict, column: str) -> tuple[int, int]:
-    """(probes over training, of them those where `column`_edge > `column`_other): the buffer probe every
-    `eval_every` epochs (metrics.csv); (0, 0) for a run trained without it."""
-    m = run["metrics"]
-    if f"{column}_edge" not in m:
-        return 0, 0
-    edge, other = np.asarray(m[f"{column}_edge"], dtype=float), np.asarray(m[f"{column}_other"], dtype=float)
-    ok = np.isfinite(edge) & np.isfinite(other)
-    return int(ok.sum()), int((edge[ok] > other[ok]).sum())
 
 
 def _most(counts: tuple[int, int]) -> bool:
@@ -78,11 +67,11 @@ FINDINGS = (
                    lambda r, _: r["probe"]["var_edge"] > r["probe"]["var_other"],
                    "the critics disagree more (ensemble variance) at the buffer's edge-of-reach next states"),
     OfflineFinding("M3t", "every model-based run", _algo(*MODEL_BASED),
-                   lambda r, _: _most(_over_training(r, "q_err")),
+                   lambda r, _: _most(edge_over_other(r["metrics"], "q_err")),
                    "over training (the buffer probe every 5 epochs), the error is larger at the buffer's edge-of-reach "
                    "next states at most of its probes"),
     OfflineFinding("M4t", "every model-based run", _algo(*MODEL_BASED),
-                   lambda r, _: _all_but_one(_over_training(r, "var")),
+                   lambda r, _: _all_but_one(edge_over_other(r["metrics"], "var")),
                    "over training, the critics disagree more at those states at all of its probes but at most one"),
     OfflineFinding("M5", "every model-based run", _algo(*MODEL_BASED), lambda r, runs: r["score"] < _bc_score(runs),
                    "its score (100 episodes) is below BC's mean over BC's archived seeds"),

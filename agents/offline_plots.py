@@ -25,6 +25,7 @@ import numpy as np  # noqa: E402
 from eor_envs.atomic import read_json
 
 from .gridworld_plots import read_metrics, save_figure  # noqa: E402
+from .offline_archive import edge_over_other  # noqa: E402
 
 # One hue per algorithm; further runs of the same algorithm (other seeds, settings) take the next shade.
 COLORS = {"oracle": ["goldenrod", "saddlebrown", "orange"], "mopo": ["tab:red", "darkred", "salmon"],
@@ -113,10 +114,8 @@ def probe_table(run_dir: str | Path) -> str:
     out = ["| " + " | ".join(c[1] for c in cols) + " |", "|---" * len(cols) + "|"]
     for i in rows:
         out.append("| " + " | ".join("-" if not np.isfinite(m[k][i]) else f.format(m[k][i]) for k, _, f in cols) + " |")
-    if "q_err_edge" in m and (probed := np.isfinite(m["q_err_edge"])).any():
-        n = int(probed.sum())
-        err = int((m["q_err_edge"][probed] > m["q_err_other"][probed]).sum())
-        var = int((m["var_edge"][probed] > m["var_other"][probed]).sum())
+    (n, err), (_, var) = edge_over_other(m, "q_err"), edge_over_other(m, "var")
+    if n:
         out.append(f"\nHigher at the buffer's edge-of-reach than at its other next states: the error at {err} of {n} "
                    f"probes, the ensemble variance at {var} of {n}.")
     return "\n".join(out)
