@@ -1,15 +1,17 @@
 """`eor train --plot RUN_DIR ...`: offline MuJoCo runs side by side, from what they wrote (metrics.csv).
 
-The MuJoCo counterpart of the grid world's figure 2 (e, f): (a) the normalized score of the real-env
-evaluations over training; (b) the critic over training: its mean Q at buffer inputs (thin line) and, where
-the run probed (`agents.offline_probe`, every evaluation), its min-Q at dataset states (solid, dots) against
-the true discounted value of the same policy from the same states (dashed); (c) that overestimation,
-probe_q - probe_true, at the dataset states (solid) and at the states the same true rollouts reach after
-the run's k steps (dotted: where its rollouts end, the stand-in for edge-of-reach states), and, for runs
-that probed their rollout buffer, at its edge-of-reach next states (thick: the last states of its
-rollouts, never trained on) against its other next states (thin dash-dot); (d), for those runs, the ratios
-edge-of-reach / other of that error and of the ensemble variance (figure 3's quantity). A run's true value
-needs the true simulator, which is why (b)-(d) are sparse.
+The MuJoCo counterpart of the grid world's figure 2 (e, f). One colour per run, named once in (a); each
+other panel's legend names its line styles. (a) the normalized score of the real-env evaluations over
+training; (b) the critic over training: its mean Q at buffer inputs (thin line) and, where the run probed
+(`agents.offline_probe`, every evaluation), its min-Q at dataset states (solid, dots) against the true
+discounted value of the same policy from the same states (dashed); (c) that overestimation, probe_q -
+probe_true, at the dataset states (solid) and at the states the same true rollouts reach after the run's k
+steps (dotted: where its rollouts end, the stand-in for edge-of-reach states). For runs that probed their
+rollout buffer, a second row: (d) the error at its edge-of-reach next states (thick: the last states of its
+rollouts, never trained on) and at its other next states (thin); (e) and (f) the ratios edge-of-reach /
+other of that error (where both errors are overestimates: a ratio of two negative errors would rank them
+backwards) and of the ensemble variance (figure 3's quantity). A run's true value needs the true
+simulator, which is why (b)-(f) are sparse.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
 
 from eor_envs.atomic import read_json
 
@@ -31,6 +34,10 @@ from .offline_archive import edge_over_other  # noqa: E402
 COLORS = {"oracle": ["goldenrod", "saddlebrown", "orange"], "mopo": ["tab:red", "darkred", "salmon"],
           "mbpo": ["tab:blue", "navy", "lightskyblue"], "ravl": ["tab:green", "darkgreen", "yellowgreen"],
           "edac": ["tab:purple", "indigo", "plum"], "sac-n": ["tab:brown", "black", "tan"]}
+# The line style of each quantity: (marker, linestyle, linewidth), shared by the plot and its legends.
+STYLES = {"q_mean": ("", "-", 0.8), "probe_q": ("o", "-", 1.5), "probe_true": ("s", "--", 1.5),
+          "err_data": ("o", "-", 1.5), "err_k": ("^", ":", 1.5),
+          "err_edge": ("v", "-", 2.2), "err_other": ("o", "-.", 0.9)}
 
 
 def _label(run_dir: Path) -> tuple[str, str]:
@@ -43,15 +50,42 @@ def _label(run_dir: Path) -> tuple[str, str]:
     return f"{spec['algo']} s{spec['seed']} ({', '.join(b for b in bits if b)})", spec["algo"]
 
 
+def _line(ax, x, y, style: str, color) -> None:
+    marker, ls, lw = STYLES[style]
+    alpha = 0.6 if style == "q_mean" else 1.0  # the buffer mean is context for the probes, drawn faint
+    ax.plot(x, y, marker=marker or None, linestyle=ls, lw=lw, ms=3.5, color=color, alpha=alpha)
+
+
+def overestimate_ratio(edge: np.ndarray, other: np.ndarray) -> np.ndarray:
+    """edge / other where both errors are overestimates (> 0), NaN elsewhere: a ratio of two negative errors
+    (often so at epoch 5) would rank them backwards, -5.7 / -2.0 = 2.9 for an edge error that is the lower."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where((edge > 0) & (other > 0), edge / other, np.nan)
+
+
+def _style_legend(ax, entries: list[tuple[str, str]]) -> None:
+    """A legend of line styles alone, in grey: the colours are the runs, named once in (a)."""
+    handles = []
+    for style, text in entries:
+        marker, ls, lw = STYLES[style]
+        handles.append(Line2D([], [], color="0.3", marker=marker or None, linestyle=ls, lw=lw, ms=4, label=text))
+    ax.legend(handles=handles, fontsize=7)
+
+
 def plot_runs(run_dirs: list[str | Path], out: str | Path) -> Path:
-    """Write the three-panel figure for `run_dirs` (each with spec.json and metrics.csv) to `out` (PNG)."""
+    """Write the figure for `run_dirs` (each with spec.json and metrics.csv) to `out` (PNG): three panels,
+    six when a run probed its rollout buffer."""
     runs = []
     for d in map(Path, run_dirs):
         if not (d / "metrics.csv").is_file() or not (d / "spec.json").is_file():
             raise FileNotFoundError(f"{d} is not an `eor train` run directory (no metrics.csv/spec.json)")
         runs.append((*_label(d), read_metrics(d, ("epoch", "score"))))
     buffer_probed = any("q_err_edge" in m and np.isfinite(m["q_err_edge"]).any() for *_, m in runs)
-    fig, axes = plt.subplots(1, 4 if buffer_probed else 3, figsize=(21 if buffer_probed else 16, 4.5))
+    if buffer_probed:
+        fig, grid = plt.subplots(2, 3, figsize=(17, 9))
+        axes = list(grid.ravel())
+    else:
+        fig, axes = plt.subplots(1, 3, figsize=(16, 4.5))
     ax_s, ax_q, ax_e = axes[:3]
     seen: dict[str, int] = {}
     for i, (label, algo, m) in enumerate(runs):
@@ -62,38 +96,44 @@ def plot_runs(run_dirs: list[str | Path], out: str | Path) -> Path:
         ok = np.isfinite(m.get("score", np.full(len(ep), np.nan)))
         ax_s.plot(ep[ok], m["score"][ok], "o-", color=color, label=label, ms=3)
         if "q_mean" in m:
-            ax_q.plot(ep, m["q_mean"], color=color, lw=0.8, alpha=0.6)
+            _line(ax_q, ep, m["q_mean"], "q_mean", color)
         if "probe_q" in m:
             p = np.isfinite(m["probe_q"])
-            ax_q.plot(ep[p], m["probe_q"][p], "o-", color=color, ms=3, label=f"{label}: critic")
-            ax_q.plot(ep[p], m["probe_true"][p], "s--", color=color, ms=3, label=f"{label}: true")
-            ax_e.plot(ep[p], m["probe_q"][p] - m["probe_true"][p], "o-", color=color, ms=3,
-                      label=f"{label}: dataset states")
+            _line(ax_q, ep[p], m["probe_q"][p], "probe_q", color)
+            _line(ax_q, ep[p], m["probe_true"][p], "probe_true", color)
+            _line(ax_e, ep[p], m["probe_q"][p] - m["probe_true"][p], "err_data", color)
         if "probe_q_k" in m:
             p = np.isfinite(m["probe_q_k"])
-            ax_e.plot(ep[p], m["probe_q_k"][p] - m["probe_true_k"][p], "^:", color=color, ms=4,
-                      label=f"{label}: rollout-end states")
-        if "q_err_edge" in m:
+            _line(ax_e, ep[p], m["probe_q_k"][p] - m["probe_true_k"][p], "err_k", color)
+        if buffer_probed and "q_err_edge" in m:
             p = np.isfinite(m["q_err_edge"])
-            ax_e.plot(ep[p], m["q_err_edge"][p], "v-", color=color, ms=4, lw=2.2,
-                      label=f"{label}: buffer edge-of-reach")
-            ax_e.plot(ep[p], m["q_err_other"][p], "-.", color=color, lw=0.9, label=f"{label}: buffer other")
-            axes[3].plot(ep[p], m["q_err_edge"][p] / m["q_err_other"][p], "v-", color=color, ms=4,
-                         label=f"{label}: error")
-            axes[3].plot(ep[p], m["var_edge"][p] / m["var_other"][p], "o--", color=color, ms=3,
-                         label=f"{label}: ensemble variance")
+            _line(axes[3], ep[p], m["q_err_edge"][p], "err_edge", color)
+            _line(axes[3], ep[p], m["q_err_other"][p], "err_other", color)
+            ratio = overestimate_ratio(m["q_err_edge"], m["q_err_other"])
+            axes[4].plot(ep[np.isfinite(ratio)], ratio[np.isfinite(ratio)], "v-", color=color, ms=4)
+            axes[5].plot(ep[p], m["var_edge"][p] / m["var_other"][p], "o--", color=color, ms=3.5)
     ax_s.set_title("(a) normalized score (real env)")
-    ax_q.set_title("(b) Q: buffer mean (thin); critic vs true value at dataset states")
+    ax_s.legend(fontsize=7)
+    ax_q.set_title("(b) Q: buffer mean; critic vs true value at dataset states")
+    _style_legend(ax_q, [("q_mean", "mean Q at buffer inputs"), ("probe_q", "critic at dataset states"),
+                         ("probe_true", "true value there")])
     ax_e.set_title("(c) overestimation (critic - true value)")
-    ax_e.axhline(0.0, color="k", lw=0.6)
+    _style_legend(ax_e, [("err_data", "at dataset states"), ("err_k", "k steps on (where rollouts end)")])
+    err_axes = [ax_q, ax_e]
     if buffer_probed:
-        axes[3].set_title("(d) buffer edge-of-reach / other next states")
-        axes[3].axhline(1.0, color="k", lw=0.6)
-    for ax in (ax_q, ax_e):  # a diverging critic spans 10 to 1e5+: linear below 100, logarithmic above
+        axes[3].set_title("(d) overestimation at the rollout buffer's next states")
+        _style_legend(axes[3], [("err_edge", "edge-of-reach (never trained on)"), ("err_other", "other")])
+        axes[4].set_title("(e) error ratio, edge-of-reach / other (where both > 0)")
+        axes[5].set_title("(f) ensemble variance ratio, edge-of-reach / other")
+        for ax in axes[4:]:
+            ax.axhline(1.0, color="k", lw=0.6)
+        err_axes.append(axes[3])
+    for ax in err_axes:  # a diverging critic spans 10 to 1e5+: linear below 100, logarithmic above
         ax.set_yscale("symlog", linthresh=100.0)
+    for ax in err_axes[1:]:
+        ax.axhline(0.0, color="k", lw=0.6)
     for ax in axes:
         ax.set_xlabel("epoch")
-        ax.legend(fontsize=7)
     fig.tight_layout()
     return save_figure(fig, out)
 

@@ -273,6 +273,14 @@ def test_plot_draws_runs_side_by_side_and_names_a_non_run(dataset, tiny_model, t
     assert "not an `eor train` run directory" in capsys.readouterr().err and not (tmp_path / "x.png").exists()
 
 
+def test_error_ratio_ranks_only_overestimates():
+    from agents.offline_plots import overestimate_ratio
+
+    edge, other = np.array([-5.7, 0.8, 88.9, 10.0, np.nan]), np.array([-2.0, -6.1, 81.9, 0.0, 3.0])
+    ratio = overestimate_ratio(edge, other)  # the first two pairs are real epoch-5 probes (Oracle s0, MBPO s1)
+    assert np.isnan(ratio[[0, 1, 3, 4]]).all() and ratio[2] == pytest.approx(88.9 / 81.9)
+
+
 def _oracle_rollouts(num: int, k: int, seed: int = 0) -> tuple[dict, np.ndarray]:
     """Random-action k-step oracle rollouts from the dataset as buffer arrays, and each transition's step."""
     import gymnasium as gym
