@@ -91,10 +91,42 @@ def finding_counts(archive: str | Path = ARCHIVE) -> list[dict]:
     return out
 
 
+def pooled_probes(archive: str | Path = ARCHIVE) -> dict:
+    """M3t and M4t's probes pooled over the archived model-based runs: `runs`, `probes`, `error_higher` and
+    `variance_higher` (probes where edge-of-reach > other), `median_gap` (edge / other - 1 of the error, over the
+    `both_over` probes where both errors are overestimates: a ratio of negatives ranks backwards) and
+    `variance_ratio` (min, max of edge / other)."""
+    edge, other, var_e, var_o, n_runs = [], [], [], [], 0
+    for run in archived_runs(archive):
+        m = run["metrics"]
+        if run["spec"]["algo"] not in MODEL_BASED or "q_err_edge" not in m:
+            continue
+        ok = np.isfinite(m["q_err_edge"]) & np.isfinite(m["q_err_other"])
+        n_runs += bool(ok.any())
+        for dst, col in ((edge, "q_err_edge"), (other, "q_err_other"), (var_e, "var_edge"), (var_o, "var_other")):
+            dst.extend(np.asarray(m[col], dtype=float)[ok])
+    edge, other, var_e, var_o = map(np.asarray, (edge, other, var_e, var_o))
+    over = (edge > 0) & (other > 0)
+    ratio = var_e / var_o
+    return {"runs": n_runs, "probes": len(edge), "error_higher": int((edge > other).sum()),
+            "variance_higher": int((var_e > var_o).sum()), "both_over": int(over.sum()),
+            "median_gap": float(np.median(edge[over] / other[over] - 1)) if over.any() else float("nan"),
+            "variance_ratio": (float(ratio.min()), float(ratio.max())) if len(ratio) else (float("nan"),) * 2}
+
+
 def findings_table(archive: str | Path = ARCHIVE) -> str:
+    """The markdown table of `finding_counts`, then M3t and M4t's probes pooled (`pooled_probes`)."""
     rows = ["| row | runs | archived runs | the README says of each | runs it holds for | holds |", "|" + "---|" * 6]
     for c in finding_counts(archive):
         f = c["finding"]
         rows.append(f"| {f.key} | {f.runs} | {c['n']} | {f.says} | {c['passed']} of {c['n']} | "
                     f"{'yes' if c['holds'] else '**no**'} |")
+    pool = pooled_probes(archive)
+    if pool["probes"]:
+        lo, hi = pool["variance_ratio"]
+        whose = "1 run's" if pool["runs"] == 1 else f"{pool['runs']} runs'"
+        rows.append(f"\nPooled over the {whose} {pool['probes']} probes over training: the error is "
+                    f"larger at the edge-of-reach next states at {pool['error_higher']} (a median gap of "
+                    f"{100 * pool['median_gap']:+.0f} % over the {pool['both_over']} probes where both errors are "
+                    f"overestimates), the ensemble variance at {pool['variance_higher']} ({lo:.1f}-{hi:.1f}x).")
     return "\n".join(rows) + "\n"

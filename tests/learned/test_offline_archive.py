@@ -107,7 +107,7 @@ def test_the_table_and_the_cli(runs, tmp_path, capsys):
 
 
 def test_findings_count_the_archived_runs_and_a_claim_needs_a_run(runs, tmp_path, capsys):
-    from agents.offline_findings import FINDINGS, finding_counts, findings_table
+    from agents.offline_findings import FINDINGS, finding_counts, findings_table, pooled_probes
     from eor_envs.cli import main
 
     oracle, bc = runs
@@ -124,6 +124,13 @@ def test_findings_count_the_archived_runs_and_a_claim_needs_a_run(runs, tmp_path
     edge, other = np.asarray(m["q_err_edge"]), np.asarray(m["q_err_other"])
     assert np.isfinite(edge).sum() == 2  # a probe at each of the 2 epochs (eval_every 1)
     assert counts["M3t"]["passed"] == int((edge > other).sum() == 2)  # "most" of 2 probes is both
+    pool = pooled_probes(dst)  # the README's pooled line under the table: the same probes, counted once more
+    assert (pool["runs"], pool["probes"], pool["error_higher"]) == (1, 2, int((edge > other).sum()))
+    over = (edge > 0) & (other > 0)
+    assert pool["both_over"] == over.sum() and (not over.any() or pool["median_gap"] == pytest.approx(
+        np.median(edge[over] / other[over] - 1)))
+    assert f"Pooled over the 1 run's 2 probes over training: the error is larger at the edge-of-reach next states at " \
+           f"{pool['error_higher']} " in findings_table(dst)
     bc_score = json.loads((dst / bc.name / "evaluation.json").read_text())["normalized_scores"][0]
     oracle_score = json.loads((dst / oracle.name / "evaluation.json").read_text())["normalized_scores"][0]
     assert counts["M5"]["holds"] == (np.mean(oracle_score) < np.mean(bc_score))
