@@ -145,15 +145,33 @@ def _submit(args) -> int:
                               args.rollouts_collected, args.dynamics, args.hardware, args.date, args.dataset_id)
     except (OSError, ValueError) as err:
         return _error("submit", err)
+    if not Path(args.submissions_dir).is_dir():  # never a stray leaderboard/ wherever the command happened to run
+        return _error("submit", f"no submissions directory {args.submissions_dir} under {Path.cwd()}: run from the "
+                                "root of your eor checkout (where leaderboard/submissions/ is) or pass "
+                                "--submissions-dir DIR (an existing directory)")
     path = Path(args.submissions_dir) / file_name(sub)
-    if path.exists() and not args.replace:
-        return _error("submit", f"{path} exists (one submission per track, dataset and algorithm); "
-                                "pass --replace to overwrite it")
+    if path.exists():
+        theirs = _algorithm_of(path)
+        if theirs is not None and theirs != sub["algorithm"]:  # two names, one file: --replace would drop the other
+            return _error("submit", f"{path} holds the submission of {theirs!r}, whose name gives the same file as "
+                                    f"{sub['algorithm']!r}; name yours so that it differs in more than case and "
+                                    "punctuation (or use that spelling to replace it)")
+        if not args.replace:
+            return _error("submit", f"{path} exists (one submission per track, dataset and algorithm); "
+                                    "pass --replace to overwrite it")
     if conflict := _spelling_conflict(path, sub):
         return _error("submit", f"{conflict}; use that spelling with --algorithm")
     atomic_write_json(path, sub, allow_nan=False)
     print(f"wrote {path}; now run `eor leaderboard build`")
     return 0
+
+
+def _algorithm_of(path: Path) -> str | None:
+    """The algorithm an existing submission file names (None if it does not load: --replace may mend it)."""
+    try:
+        return parse_submission(path.read_bytes(), str(path)).get("algorithm")
+    except (OSError, ValueError):
+        return None
 
 
 def _spelling_conflict(path: Path, sub: dict) -> str | None:
@@ -173,6 +191,10 @@ def _spelling_conflict(path: Path, sub: dict) -> str | None:
 
 
 def _build(args) -> int:
+    for flag, path in (("--submissions-dir", args.submissions_dir), ("--paper-reference", args.paper_reference)):
+        if not Path(path).exists():
+            return _error("leaderboard build", f"no {path} under {Path.cwd()}: run from the root of your eor "
+                                               f"checkout (where leaderboard/ is) or pass {flag}")
     try:
         subs = load_submissions(args.submissions_dir)
         text = build_markdown(subs, load_paper_reference(args.paper_reference))

@@ -305,12 +305,16 @@ def load_submission_file(path: Path, strict_reference: bool) -> dict:
         raise ValueError(f"{path}: no such file")
     if path.is_symlink() or not path.is_file():
         raise ValueError(f"{path}: submissions must be regular files (no links or folders)")
-    if not FILE_NAME.fullmatch(path.name):
-        raise ValueError(f"{path}: file name must match <track>__<dataset>__<algorithm>.json in [a-z0-9-]")
+    rule = "file name must match <track>__<dataset>__<algorithm>.json in [a-z0-9-]"
+    if not path.name.endswith(".json"):
+        raise ValueError(f"{path}: {rule}")
+    # a draft's name is often wrong while its content is what needs fixing: the content is checked either way and
+    # a wrong name is reported with it, not instead of it
+    bad_name = "" if FILE_NAME.fullmatch(path.name) else f"{rule}; "
     try:
         sub = validate_submission(parse_submission(path.read_bytes(), str(path)), strict_reference)
     except ValueError as err:
-        raise ValueError(f"{path}: {err}") from err
+        raise ValueError(f"{path}: {bad_name}{'and its content: ' if bad_name else ''}{err}") from err
     if file_name(sub) != path.name:
-        raise ValueError(f"{path}: its content names the file {file_name(sub)!r}; rename it")
+        raise ValueError(f"{path}: {bad_name}its content names the file {file_name(sub)!r}; rename it")
     return sub

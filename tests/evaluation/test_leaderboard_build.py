@@ -103,6 +103,21 @@ def test_cli_round_trip(tmp_path, monkeypatch, capsys):
     assert "is spelled 'MY AGENT' in another submission; use that spelling" in capsys.readouterr().err
     assert json.loads(path.read_text()) == sub  # left as it was
     other_path.unlink()
+    # a name that differs only in punctuation gives the same file: refused, even with --replace, naming the other
+    twin = [*submit[:submit.index("--algorithm") + 1], "My-Agent", *submit[submit.index("--algorithm") + 2:]]
+    assert _run(*twin, "--replace") == 2
+    assert "holds the submission of 'My Agent', whose name gives the same file as 'My-Agent'" in \
+        capsys.readouterr().err and json.loads(path.read_text()) == sub
+    # anywhere but a checkout's root: refused, and no stray leaderboard/ is made there
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    assert _run(*[tmp_path / a if str(a).startswith("seed") else a for a in submit]) == 2
+    assert "no submissions directory leaderboard/submissions under" in capsys.readouterr().err
+    assert _run("leaderboard", "build") == 2 and not any(elsewhere.iterdir())
+    assert "run from the root of your eor checkout (where leaderboard/ is) or pass --submissions-dir" in \
+        capsys.readouterr().err
+    monkeypatch.chdir(tmp_path)
     assert _run("leaderboard", "build", "--check") == 1  # no leaderboard.md yet: stale
     assert _run("leaderboard", "build") == 0
     assert _run("leaderboard", "build", "--check") == 0

@@ -18,6 +18,7 @@ from eor_envs.leaderboard import (
     parse_submission,
     validate_submission,
 )
+from eor_envs.leaderboard.schema import load_submission_file
 
 
 def _set(sub, path, value):
@@ -187,6 +188,19 @@ def test_badly_named_files_are_rejected(tmp_path, submission, name):
         (d / "gridworld__x__..json").write_text("{}")
     with pytest.raises(ValueError, match="file name must match"):
         load_submissions(d)
+
+
+def test_a_misnamed_draft_gets_its_content_checked_too(tmp_path, submission):
+    draft = tmp_path / "nan_return.json"
+    submission["seeds"] = [0, 1, 1]
+    draft.write_text(json.dumps(submission))
+    with pytest.raises(ValueError, match=r"nan_return\.json: file name must match .*; and its content: field 'seeds'"):
+        load_submission_file(draft, strict_reference=False)
+    submission["seeds"] = [0, 1, 2]
+    draft.write_text(json.dumps(submission))  # valid content: the name it should have is named
+    want = f"file name must match .*; its content names the file '{file_name(submission)}'"
+    with pytest.raises(ValueError, match=want):
+        load_submission_file(draft, strict_reference=False)
 
 
 def test_links_and_folders_are_rejected(tmp_path, submission):

@@ -147,6 +147,7 @@ def test_the_leaderboard_is_checked_against_the_archived_evaluations(runs, tmp_p
     oracle, _ = runs
     dst, subs = tmp_path / "archive", tmp_path / "subs"
     (archived,) = archive_offline([oracle], dst, probe_starts=4, episodes=2)
+    subs.mkdir()
     assert main(["submit", "--results", str(archived / "evaluation.json"), "--algorithm", "Oracle (tiny)",
                  "--track", "mujoco-oracle", "--code-version", "git:test", "--gradient-steps", "10",
                  "--rollouts-collected", "32", "--dynamics", "true", "--hardware", "CPU",
