@@ -61,7 +61,7 @@ def dataset_reference_scores(dataset_id: str) -> tuple[float, float]:
         metadata = MinariStorage.read_raw_metadata(data_path)
     except ValueError as err:
         raise ValueError(f"cannot read the reference scores of dataset {dataset_id!r}: {err} "
-                         f"(build it with `eor datasets`, or set MINARI_DATASETS_PATH)") from err
+                         f"(build it with `eor datasets build {dataset_id}`, or set MINARI_DATASETS_PATH)") from err
     lo, hi = metadata.get("ref_min_score"), metadata.get("ref_max_score")
     if (not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in (lo, hi))
             or not np.isfinite([lo, hi]).all() or not hi > lo):
@@ -71,11 +71,24 @@ def dataset_reference_scores(dataset_id: str) -> tuple[float, float]:
 
 
 def reference_scores(env_id: str, dataset_id: str | None) -> tuple[float, float] | None:
-    """(min, max) that normalize returns on `env_id`: grid-world constants, else the dataset's."""
+    """(min, max) that normalize returns on `env_id`: the grid world's constants; else the dataset's Minari
+    metadata where it is built on this machine, else the task's shipped reference scores
+    (`eor_envs.data.reference`, the ones every build of that task's datasets stores), so that scoring a
+    policy needs no dataset; None without a dataset id; ValueError when neither is available."""
     if env_id == GRIDWORLD_ENV_ID:
         from .gridworld.values import OPTIMAL_RETURN, RANDOM_RETURN
         return RANDOM_RETURN, OPTIMAL_RETURN
-    return None if dataset_id is None else dataset_reference_scores(dataset_id)
+    if dataset_id is None:
+        return None
+    try:
+        return dataset_reference_scores(dataset_id)
+    except ValueError as err:
+        missing = err
+    try:
+        from .data.reference import reference_scores as shipped_reference_scores
+        return shipped_reference_scores(dataset_id)
+    except (ImportError, OSError, ValueError, KeyError) as err:
+        raise ValueError(f"{missing}; no shipped reference scores either ({err})") from err
 
 
 def normalize(returns, ref: tuple[float, float]) -> np.ndarray:

@@ -9,11 +9,29 @@ from __future__ import annotations
 
 import importlib
 import os
+import sys
+import traceback
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
 Policy = Callable[[np.ndarray], np.ndarray]  # obs [n, obs_dim] -> actions [n, act_dim]
+TORCH_MAGIC = (b"PK\x03\x04", b"\x80")  # torch.save's zip archive; its legacy format, a pickle
+
+
+class PolicyError(ValueError):
+    """The user's policy raised while it was called (or its module while it was imported): the message names
+    the exception and the line of the user's code that raised it; `__cause__` is the exception itself."""
+
+
+def _raised(err: BaseException) -> str:
+    """'KeyError: 'scale' (my_agent.py, line 7, in act)': the exception and its innermost frame."""
+    frames = traceback.extract_tb(err.__traceback__)
+    where = f" ({Path(frames[-1].filename).name}, line {frames[-1].lineno}, in {frames[-1].name})" if frames else ""
+    if isinstance(err, SyntaxError) and err.filename:  # the frame is importlib's; the error's own place is the file's
+        where = f" ({Path(err.filename).name}, line {err.lineno})"
+    return f"{type(err).__name__}: {err}{where}"
 
 
 def _sac_state(obj):
@@ -44,6 +62,14 @@ def load_agent_checkpoint(path: str | os.PathLike) -> Policy:
         from agents.sac import SAC, SACConfig
     except ImportError as err:
         raise ValueError(f"eor agent checkpoints are not supported without the agents package ({err})") from err
+    with open(path, "rb") as f:
+        head = f.read(4)
+    if not head.startswith(TORCH_MAGIC):  # not a torch file at all: not "damaged", and maybe meant as code
+        if str(path).endswith(".py"):
+            raise ValueError(f"{path} is a Python file, not a checkpoint: give a policy in your own code as "
+                             f"'module:attr' (e.g. '{Path(path).stem}:policy', from the module's folder)")
+        raise ValueError(f"{path} is not a torch checkpoint (eor's policy.pt or checkpoint.pt); the policy forms "
+                         "are 'module:attr', an eor checkpoint file, or a Python object")
     try:
         obj = load_checkpoint(path)
     except Exception as err:  # torch raises many kinds of errors on a file that is not a checkpoint
@@ -82,6 +108,8 @@ def as_policy(policy) -> Policy:
         if os.path.isfile(text):
             return load_agent_checkpoint(text)
         return as_policy(resolve_attr(text))
+    if _is_torch_module(policy):
+        return _module_policy(policy)
     if callable(getattr(policy, "act", None)):
         return lambda obs: policy.act(obs)
     if callable(getattr(policy, "predict", None)):
@@ -90,6 +118,26 @@ def as_policy(policy) -> Policy:
         return policy
     raise ValueError(f"not a policy: {type(policy).__name__} (need a callable, .act(obs), "
                      f".predict(obs, deterministic=True), 'module:attr' or a checkpoint path)")
+
+
+def _is_torch_module(obj) -> bool:
+    torch = sys.modules.get("torch")  # a torch module exists only if torch was imported: never import it here
+    return torch is not None and isinstance(obj, torch.nn.Module) and not callable(getattr(obj, "act", None))
+
+
+def _module_policy(net) -> Policy:
+    """A torch module `net(obs tensor) -> action tensor` as a policy: observations go in as a tensor of its
+    parameters' dtype and device, without gradients."""
+    import torch
+
+    first = next(iter(net.parameters()), None)
+    dtype, device = (torch.float32, "cpu") if first is None else (first.dtype, first.device)
+
+    def policy(obs):
+        with torch.no_grad():
+            return net(torch.as_tensor(np.asarray(obs), dtype=dtype, device=device))
+
+    return policy
 
 
 def resolve_attr(spec: str):
@@ -101,6 +149,8 @@ def resolve_attr(spec: str):
         obj = importlib.import_module(module)
     except ImportError as err:
         raise ValueError(f"cannot import module {module!r} of policy {spec!r}: {err}") from err
+    except Exception as err:  # a SyntaxError, or anything the module's own top-level code raises
+        raise PolicyError(f"cannot import module {module!r} of policy {spec!r}: it raised {_raised(err)}") from err
     for name in attr.split("."):
         if not hasattr(obj, name):
             raise ValueError(f"module {module!r} has no attribute {attr!r} (policy {spec!r})")
@@ -109,8 +159,13 @@ def resolve_attr(spec: str):
 
 
 def checked_actions(policy: Policy, obs: np.ndarray, act_dim: int) -> np.ndarray:
-    """`policy(obs)` as float64 actions [n, act_dim], finite; else ValueError saying what the policy returned."""
-    a = policy(obs)
+    """`policy(obs)` as float64 actions [n, act_dim], finite; else ValueError saying what the policy returned,
+    or PolicyError naming what it raised (an error in the user's code is theirs to read, not eor's)."""
+    try:
+        a = policy(obs)
+    except Exception as err:
+        raise PolicyError(f"the policy raised {_raised(err)} when called with observations of shape {obs.shape} "
+                          f"({obs.dtype})") from err
     if hasattr(a, "detach"):  # a torch tensor returned by a plain callable
         a = a.detach().cpu().numpy()
     try:

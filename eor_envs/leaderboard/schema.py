@@ -25,7 +25,6 @@ from ..evaluation import (
     GRIDWORLD_ENV_ID,
     MAX_EPISODES,
     MAX_SEED,
-    dataset_reference_scores,
     eval_env_for_dataset,
     normalize,
     reference_scores,
@@ -156,16 +155,10 @@ def trusted_reference(env_id: str, dataset_id: str | None, strict: bool) -> tupl
     if env_id == GRIDWORLD_ENV_ID:
         return reference_scores(env_id, None)
     try:
-        return dataset_reference_scores(dataset_id)
+        return reference_scores(env_id, dataset_id)  # the evaluator's own: metadata, else the shipped scores
     except ValueError as err:
-        missing = err
-    try:
-        from ..data.reference import reference_scores as shipped_reference_scores
-        return shipped_reference_scores(dataset_id)
-    except (ImportError, OSError, ValueError, KeyError) as err:
         if strict:
-            raise SubmissionError("reference_scores", f"cannot be checked on this machine: {missing}; "
-                                  f"no shipped reference scores either ({err})") from err
+            raise SubmissionError("reference_scores", f"cannot be checked on this machine: {err}") from err
         return None
 
 

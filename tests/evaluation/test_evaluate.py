@@ -129,6 +129,49 @@ def test_eor_agent_checkpoint(tmp_path):
         evaluate(other, GRID, episodes=2)
 
 
+@pytest.mark.parametrize("dtype", ["float32", "float64"])
+def test_a_torch_module_is_a_policy(dtype):
+    """`net(obs)` with numpy observations fails inside torch; eor hands a module a tensor of its own dtype."""
+    torch = pytest.importorskip("torch")
+    torch.manual_seed(0)
+    net = torch.nn.Sequential(torch.nn.Linear(2, 8), torch.nn.Tanh(), torch.nn.Linear(8, 2), torch.nn.Tanh())
+    net = net.to(getattr(torch, dtype))
+    by_hand = lambda obs: net(torch.as_tensor(obs, dtype=getattr(torch, dtype))).detach().numpy()  # noqa: E731
+    np.testing.assert_array_equal(evaluate(net, GRID, episodes=4).returns, evaluate(by_hand, GRID, episodes=4).returns)
+
+
+def test_an_error_in_the_users_policy_is_named_as_theirs(tmp_path, monkeypatch, capsys):
+    from eor_envs.cli import main
+    from eor_envs.policy_forms import PolicyError
+
+    (tmp_path / "my_bugs.py").write_text("class Agent:\n    def act(self, obs):\n        cfg = {}\n"
+                                         "        return obs * cfg['scale']\n\nagent = Agent()\n")
+    (tmp_path / "my_typo.py").write_text("def policy(obs)\n    return obs\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    with pytest.raises(PolicyError, match=r"the policy raised KeyError: 'scale' \(my_bugs.py, line 4, in act\) when "
+                                          r"called with observations of shape \(2, 2\)") as info:
+        evaluate("my_bugs:agent", GRID, episodes=2)
+    assert isinstance(info.value.__cause__, KeyError)  # the user's own exception, chained for EOR_TRACEBACK=1
+    with pytest.raises(PolicyError, match=r"cannot import module 'my_typo' .* it raised SyntaxError: .*\(my_typo.py, "
+                                          r"line 1\)"):
+        evaluate("my_typo:policy", GRID, episodes=2)
+    assert main(["evaluate", "--policy", "my_bugs:agent", "--env", GRID, "--episodes", "2", "--no-progress"]) == 2
+    assert "eor evaluate: error: the policy raised KeyError: 'scale' (my_bugs.py" in capsys.readouterr().err
+
+
+def test_a_file_that_is_no_checkpoint_is_named_so(tmp_path):
+    code = tmp_path / "my_agent.py"
+    code.write_text("def policy(obs):\n    return obs\n")
+    with pytest.raises(ValueError, match=r"my_agent.py is a Python file, not a checkpoint: give a policy in your "
+                                         r"own code as 'module:attr' \(e.g. 'my_agent:policy'"):
+        evaluate(str(code), GRID, episodes=2)
+    junk = tmp_path / "junk.pt"
+    junk.write_text("garbage\n")
+    with pytest.raises(ValueError, match=r"junk.pt is not a torch checkpoint \(eor's policy.pt or checkpoint.pt\); "
+                                         r"the policy forms"):
+        evaluate(str(junk), GRID, episodes=2)
+
+
 @pytest.mark.parametrize("kwargs, message", [
     ({"env_id": "eor/GridWorldRollout-v0"}, "training env"),
     ({"env_id": "eor/HopperOracle-v0"}, "training env"),

@@ -51,9 +51,23 @@ def test_mujoco_without_dataset_gives_raw_returns_only():
     assert r.normalized_scores is None and r.reference_scores is None and np.isfinite(r.returns).all()
 
 
-def test_missing_dataset_is_a_clear_error():
-    with pytest.raises(ValueError, match="cannot read the reference scores"):
-        evaluate(_policy, dataset_id="eor/walker2d/medium-v0", episodes=1)
+def test_an_unbuilt_dataset_is_scored_with_the_shipped_reference_scores(monkeypatch):
+    """Scoring a policy needs no dataset: the task's shipped reference scores are the ones its builds store."""
+    from eor_envs.data import reference
+
+    walker = lambda obs: np.zeros((len(obs), 6))  # noqa: E731
+    r = evaluate(walker, dataset_id="eor/walker2d/medium-v0", episodes=1)
+    assert r.reference_scores == reference.reference_scores("eor/walker2d/medium-v0")
+    np.testing.assert_allclose(r.normalized_scores, 100 * (r.returns - r.reference_scores[0])
+                               / (r.reference_scores[1] - r.reference_scores[0]))
+
+    def no_selection(task):
+        raise FileNotFoundError(f"no selection for {task}")
+
+    monkeypatch.setattr(reference, "load_selection", no_selection)  # neither a build nor shipped scores: refused
+    with pytest.raises(ValueError, match=r"cannot read the reference scores .* `eor datasets build "
+                                         r"eor/walker2d/medium-v0`.*no shipped reference scores either"):
+        evaluate(walker, dataset_id="eor/walker2d/medium-v0", episodes=1)
 
 
 def test_dataset_and_env_must_agree(hopper_dataset):
