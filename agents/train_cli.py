@@ -100,7 +100,8 @@ def _archive(args) -> int:
 
     if args.summarize:
         if not Path(args.archive_dir).is_dir():
-            raise SystemExit(f"--summarize: no archive at {args.archive_dir}")
+            raise SystemExit(f"--summarize: no archive at {args.archive_dir} under {Path.cwd()} (run from the root of "
+                             "the eor checkout, where results/offline/ is, or pass --archive-dir DIR)")
         if args.findings:
             from .offline_findings import findings_table
             print(findings_table(args.archive_dir), end="")
