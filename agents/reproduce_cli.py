@@ -22,12 +22,26 @@ def _agents(text: str) -> str:
     return text
 
 
+class _SeedCount(argparse.Action):
+    """`--seeds N`: how many seeds per agent (seeds 0 .. N-1). `eor train` and `eor evaluate` take seed numbers
+    instead, so a list copied from them is refused by name here, not read as a count or as "unrecognized"."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        if len(values) > 1:
+            given = " ".join(map(str, values))
+            parser.error(f"--seeds is a count here: N seeds per agent, seeds 0 .. N-1 (got {given}; `eor train` and "
+                         "`eor evaluate` take seed numbers)")
+        setattr(namespace, self.dest, values[0])
+
+
 def add_parser(subparsers, command: str) -> None:
     p = subparsers.add_parser(command, help="reproduce the paper's grid-world edge-of-reach experiment",
                               description=reproduce.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("experiment", choices=["gridworld"])
     p.add_argument("--preset", choices=[*sorted(reproduce.PRESETS), "study"], default="demo")
-    p.add_argument("--seeds", type=count(), default=None, help="seeds per agent (default: preset)")
+    p.add_argument("--seeds", type=count(), nargs="+", action=_SeedCount, default=None, metavar="N",
+                   help="how many seeds per agent, seeds 0 .. N-1 (default: preset; a count, unlike eor train's "
+                        "and eor evaluate's seed numbers)")
     p.add_argument("--agents", type=_agents, default="sac,oracle,ravl",
                    help="comma-separated subset of sac,oracle,ravl")
     p.add_argument("--epochs", type=count(), default=None)

@@ -352,3 +352,13 @@ def test_pending_estimates_only_from_runs_made_with_the_same_threads(tmp_path):
     two = estimate_line({spec: 100, replace(spec, seed=8): 100}, tmp_path / "archive", threads=2, jobs=1)
     assert two.startswith("(estimated 1.0 h of work one run after another at 2 threads, at least 1.0 h with 1 worker")
 
+
+
+def test_reproduce_seeds_is_a_count_and_a_list_of_seeds_is_refused_by_name(capsys):
+    from eor_envs.cli import build_parser, main
+
+    argv = ["reproduce", "gridworld", "--seeds", "2"]
+    assert build_parser(argv).parse_args(argv).seeds == 2  # seeds 0 and 1
+    with pytest.raises(SystemExit) as info:  # as `eor train --seeds 1 2` would mean: refused, not "unrecognized"
+        main(["reproduce", "gridworld", "--seeds", "1", "2"])
+    assert info.value.code == 2 and "--seeds is a count here: N seeds per agent" in capsys.readouterr().err
