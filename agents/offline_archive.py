@@ -185,30 +185,3 @@ def offline_table(archive: str | Path = ARCHIVE) -> str:
             probe, q = ["-"] * 5, "-"
         rows.append(f"| {run['name']} | {run['spec']['epochs']} | {score} | " + " | ".join(probe) + f" | {q} |")
     return "\n".join(rows) + "\n"
-
-
-def submission_checks(archive: str | Path = ARCHIVE, submissions_dir: str | Path = "leaderboard/submissions"
-                      ) -> tuple[int, list[str]]:
-    """The leaderboard against the archive: for every archived run and every submission of the same agent (the
-    algorithm's first word, e.g. "Oracle (SAC N=2, ...)" -> oracle), dataset and gradient steps (epochs x updates)
-    that lists the run's seed, that seed's returns must equal evaluation.json's (to a relative 1e-6: the BC runs were
-    re-evaluated after their submission, to 1e-8). Returns (pairs compared, one message per disagreement)."""
-    from eor_envs.leaderboard.schema import load_submissions
-
-    subs = load_submissions(submissions_dir)
-    compared, problems = 0, []
-    for run in archived_runs(archive):
-        spec, ev = run["spec"], run["evaluation"]
-        steps = int(spec["epochs"]) * int(spec["updates_per_epoch"])
-        for sub in subs:
-            agent = sub["algorithm"].split("(")[0].split()[0].lower()
-            if (agent, sub["dataset_id"], sub["training_budget"]["gradient_steps"]) != (
-                    spec["algo"], spec["dataset_id"], steps) or int(spec["seed"]) not in sub["seeds"]:
-                continue
-            compared += 1
-            theirs = np.asarray(sub["returns"][sub["seeds"].index(int(spec["seed"]))], dtype=float)
-            ours = np.asarray(ev["returns"][0], dtype=float)
-            if theirs.shape != ours.shape or not np.allclose(theirs, ours, rtol=1e-6, atol=0.0):
-                problems.append(f"{run['name']}: its evaluation.json's returns differ from seed {spec['seed']}'s in "
-                                f"the submission {sub['algorithm']!r} ({sub['dataset_id']})")
-    return compared, problems

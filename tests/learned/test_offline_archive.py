@@ -141,7 +141,7 @@ def test_findings_count_the_archived_runs_and_a_claim_needs_a_run(runs, tmp_path
 
 
 def test_the_leaderboard_is_checked_against_the_archived_evaluations(runs, tmp_path):
-    from agents.offline_archive import submission_checks
+    from agents.submission_checks import offline_submission_checks as submission_checks
     from eor_envs.cli import main
 
     oracle, _ = runs

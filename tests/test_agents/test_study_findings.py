@@ -128,8 +128,17 @@ def test_the_table_counts_the_study_runs_archived(tmp_path):
 def test_the_leaderboard_submissions_agree_with_the_offline_archive():
     """Each archived MuJoCo run's 100 evaluation returns are those its leaderboard submission records (the
     submissions came first; the archive reran them): the two records of one run cannot drift apart."""
-    from agents.offline_archive import submission_checks
+    from agents.submission_checks import offline_submission_checks
 
-    compared, problems = submission_checks(REPO / "results/offline", REPO / "leaderboard/submissions")
+    compared, problems = offline_submission_checks(REPO / "results/offline", REPO / "leaderboard/submissions")
     assert not problems
     assert compared >= 6  # Oracle s0, s1, MOPO s0 and BC's 3 seeds each have a submission
+
+
+def test_the_grid_world_submissions_are_reproduced_by_the_archive():
+    """Every seed of every grid-world submission: an archived run's policy.pt gives its 100 returns again."""
+    from agents.submission_checks import gridworld_submission_checks
+
+    compared, problems = gridworld_submission_checks(REPO / "results/gridworld", REPO / "leaderboard/submissions")
+    assert not problems, "\n".join(problems)
+    assert compared >= 60
