@@ -93,7 +93,7 @@ def _k10_n3(s: GridRunSpec) -> bool:
 FINDINGS = (
     Finding("a", "SAC, k = 5, the paper's goal, auto alpha, table 6's buffer (any width, rollouts, updates, bf16)",
             _sac_k5, "overestimating", "all"),
-    Finding("a1", "the same runs (mean Q within [-10, 100] throughout)", _sac_k5, "bounded", "count", (3, 14)),
+    Finding("a1", "the same runs (mean Q within [-10, 100] throughout)", _sac_k5, "bounded", "count", (4, 15)),
     Finding("b", "SAC, k = 5, goal (2, 4) inside the reach box",
             lambda s: s.agent == "sac" and s.k == 5 and s.goal == (2.0, 4.0), "both", "all"),
     Finding("c", "SAC-OraclePatch, every archived setting (k = 5 and 10, widths 64 and 256, every variant)",
@@ -107,7 +107,7 @@ FINDINGS = (
             _oracle_k10_a001, "learned", "count", (1, 3)),
     Finding("c5", "SAC-OraclePatch, every other setting (k = 5 at the paper's goal; k = 10 at width 64 with "
                   "table 6's buffer, alpha auto or 0.1, any entropy target or patch)",
-            _oracle_other, "learned", "count", (1, 32)),
+            _oracle_other, "learned", "count", (1, 33)),
     Finding("d", "SAC, k = 10, width 256, auto alpha (`--preset paper`)",
             lambda s: s.agent == "sac" and s.k == 10 and s.hidden == 256 and s.goal == _PAPER_GOAL and _auto(s),
             "both", "all"),
