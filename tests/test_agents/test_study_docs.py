@@ -137,10 +137,12 @@ def test_the_study_page_tables_match_the_archive():
     assert refresh(doc, ARCHIVE, check=True) == ([], 0), "run `make study-docs` (--drop-repeated) after archiving runs"
 
 
-def test_the_offline_pages_archive_table_matches_results_offline():
+def test_the_offline_pages_archive_table_matches_results_offline(monkeypatch):
     """docs/offline.md's table of the MuJoCo archive: `eor train --archive` without `make study-docs` fails here."""
+    monkeypatch.chdir(REPO)  # the second block names its archive relative to the checkout's root
     doc = REPO / "docs" / "offline.md"
-    assert [source for source, _, _ in blocks(doc.read_text())] == ["eor train --summarize"]
+    assert [source for source, _, _ in blocks(doc.read_text())] == [
+        "eor train --summarize", "eor train --summarize --archive-dir results/offline_20"]
     assert refresh(doc, ARCHIVE, check=True) == ([], 0), "run `make study-docs` after `eor train --archive`"
 
 
