@@ -1,8 +1,11 @@
 """The policy forms `eor evaluate` and `evaluate()` accept, each turned into `obs [n, obs_dim] -> actions
-[n, act_dim]` (`as_policy`): a "module:attr" string, a path to an eor agent checkpoint, an object with `act` or a
-Stable-Baselines3 style `predict`, or a plain callable; and the check of what a policy returns (`checked_actions`).
+[n, act_dim]` (`as_policy`): a "module:attr" string, a path to an eor agent checkpoint, a `torch.nn.Module`, an
+object with `act` or a Stable-Baselines3 style `predict`, or a plain callable; and the check of what a policy
+returns (`checked_actions`), which also turns an exception raised in the user's code into a `PolicyError` that
+names it and the line that raised it.
 
-This module imports no torch: torch is loaded only to read an eor agent checkpoint.
+This module imports no torch: torch is loaded only to read an eor agent checkpoint, and a module is recognised
+as one only when the caller has imported torch already.
 """
 
 from __future__ import annotations
