@@ -135,7 +135,7 @@ def test_the_leaderboard_submissions_agree_with_the_offline_archive():
     assert compared >= 6  # Oracle s0, s1, MOPO s0 and BC's 3 seeds each have a submission
     # the 20-epoch runs, kept apart: their names are the 70-epoch runs' (a run's name has no epoch count)
     compared, problems = offline_submission_checks(REPO / "results/offline_20", REPO / "leaderboard/submissions")
-    assert not problems and compared >= 2
+    assert not problems and compared >= 4  # Oracle, MOPO, MBPO, RAVL: seed 0 each
 
 
 def test_the_grid_world_submissions_are_reproduced_by_the_archive():
