@@ -152,10 +152,8 @@ def trusted_reference(env_id: str, dataset_id: str | None, strict: bool) -> tupl
     Minari metadata when it is on this machine, else the shipped per-task reference scores
     (`eor_envs.data.reference`, which every build of that task's datasets stores). None if neither is
     available and not `strict`."""
-    if env_id == GRIDWORLD_ENV_ID:
-        return reference_scores(env_id, None)
     try:
-        return reference_scores(env_id, dataset_id)  # the evaluator's own: metadata, else the shipped scores
+        return reference_scores(env_id, dataset_id)  # the evaluator's own: constants, metadata, the shipped scores
     except ValueError as err:
         if strict:
             raise SubmissionError("reference_scores", f"cannot be checked on this machine: {err}") from err
