@@ -29,8 +29,11 @@ class PolicyError(ValueError):
 
 
 def _raised(err: BaseException) -> str:
-    """'KeyError: 'scale' (my_agent.py, line 7, in act)': the exception and its innermost frame."""
+    """'KeyError: 'scale' (my_agent.py, line 7, in act)': the exception and the innermost frame of the user's code,
+    not of an installed library's (torch's F.linear raising on a bad input names the user's forward, not torch)."""
     frames = traceback.extract_tb(err.__traceback__)
+    libraries = (f"{os.sep}site-packages{os.sep}", f"{os.sep}dist-packages{os.sep}", str(Path(__file__).parent))
+    frames = [f for f in frames if not any(lib in f.filename for lib in libraries)] or frames
     where = f" ({Path(frames[-1].filename).name}, line {frames[-1].lineno}, in {frames[-1].name})" if frames else ""
     if isinstance(err, SyntaxError) and err.filename:  # the frame is importlib's; the error's own place is the file's
         where = f" ({Path(err.filename).name}, line {err.lineno})"

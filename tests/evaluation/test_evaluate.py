@@ -155,6 +155,11 @@ def test_an_error_in_the_users_policy_is_named_as_theirs(tmp_path, monkeypatch, 
     with pytest.raises(PolicyError, match=r"cannot import module 'my_typo' .* it raised SyntaxError: .*\(my_typo.py, "
                                           r"line 1\)"):
         evaluate("my_typo:policy", GRID, episodes=2)
+    pytest.importorskip("torch")  # an error raised inside torch names the user's line that called it, not torch's
+    (tmp_path / "my_net.py").write_text("import torch\nnet = torch.nn.Linear(3, 2)\n\n"
+                                        "def policy(obs):\n    return net(torch.as_tensor(obs, dtype=torch.float32))\n")
+    with pytest.raises(PolicyError, match=r"the policy raised RuntimeError: .*\(my_net.py, line 5, in policy\)"):
+        evaluate("my_net:policy", GRID, episodes=2)
     assert main(["evaluate", "--policy", "my_bugs:agent", "--env", GRID, "--episodes", "2", "--no-progress"]) == 2
     assert "eor evaluate: error: the policy raised KeyError: 'scale' (my_bugs.py" in capsys.readouterr().err
 
