@@ -166,6 +166,13 @@ def edge_over_other(metrics: dict, column: str) -> tuple[int, int]:
     return int(ok.sum()), int((edge[ok] > other[ok]).sum())
 
 
+def overestimate_ratio(edge: np.ndarray, other: np.ndarray) -> np.ndarray:
+    """edge / other where both errors are overestimates (> 0), NaN elsewhere: a ratio of two negative errors
+    (often so at epoch 5) would rank them backwards, -5.7 / -2.0 = 2.9 for an edge error that is the lower."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where((edge > 0) & (other > 0), edge / other, np.nan)
+
+
 def offline_table(archive: str | Path = ARCHIVE) -> str:
     """One markdown row per archived run: budget, the 100-episode score, the final probe (critic and true value at
     the data, the error there and k steps on, at the buffer's edge-of-reach vs other next states) and the critic's

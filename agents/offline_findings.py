@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .offline import MODEL_BASED
-from .offline_archive import ARCHIVE, archived_runs, edge_over_other, k_error
+from .offline_archive import ARCHIVE, archived_runs, edge_over_other, k_error, overestimate_ratio
 
 
 @dataclass(frozen=True)
@@ -106,11 +106,12 @@ def pooled_probes(archive: str | Path = ARCHIVE) -> dict:
         for dst, col in ((edge, "q_err_edge"), (other, "q_err_other"), (var_e, "var_edge"), (var_o, "var_other")):
             dst.extend(np.asarray(m[col], dtype=float)[ok])
     edge, other, var_e, var_o = map(np.asarray, (edge, other, var_e, var_o))
-    over = (edge > 0) & (other > 0)
+    gap = overestimate_ratio(edge, other) - 1  # nan where an error is not an overestimate
+    over = np.isfinite(gap)
     ratio = var_e / var_o
     return {"runs": n_runs, "probes": len(edge), "error_higher": int((edge > other).sum()),
             "variance_higher": int((var_e > var_o).sum()), "both_over": int(over.sum()),
-            "median_gap": float(np.median(edge[over] / other[over] - 1)) if over.any() else float("nan"),
+            "median_gap": float(np.median(gap[over])) if over.any() else float("nan"),
             "variance_ratio": (float(ratio.min()), float(ratio.max())) if len(ratio) else (float("nan"),) * 2}
 
 

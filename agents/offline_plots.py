@@ -28,7 +28,7 @@ from matplotlib.lines import Line2D  # noqa: E402
 from eor_envs.atomic import read_json
 
 from .gridworld_plots import read_metrics, save_figure  # noqa: E402
-from .offline_archive import edge_over_other  # noqa: E402
+from .offline_archive import edge_over_other, overestimate_ratio  # noqa: E402
 
 # One hue per algorithm; further runs of the same algorithm (other seeds, settings) take the next shade.
 COLORS = {"oracle": ["goldenrod", "saddlebrown", "orange"], "mopo": ["tab:red", "darkred", "salmon"],
@@ -54,13 +54,6 @@ def _line(ax, x, y, style: str, color) -> None:
     marker, ls, lw = STYLES[style]
     alpha = 0.6 if style == "q_mean" else 1.0  # the buffer mean is context for the probes, drawn faint
     ax.plot(x, y, marker=marker or None, linestyle=ls, lw=lw, ms=3.5, color=color, alpha=alpha)
-
-
-def overestimate_ratio(edge: np.ndarray, other: np.ndarray) -> np.ndarray:
-    """edge / other where both errors are overestimates (> 0), NaN elsewhere: a ratio of two negative errors
-    (often so at epoch 5) would rank them backwards, -5.7 / -2.0 = 2.9 for an edge error that is the lower."""
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where((edge > 0) & (other > 0), edge / other, np.nan)
 
 
 def _style_legend(ax, entries: list[tuple[str, str]]) -> None:
