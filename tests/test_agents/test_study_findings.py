@@ -139,9 +139,10 @@ def test_the_leaderboard_submissions_agree_with_the_offline_archive():
 
 
 def test_the_grid_world_submissions_are_reproduced_by_the_archive():
-    """Every seed of every grid-world submission: an archived run's policy.pt gives its 100 returns again."""
+    """Every seed of every grid-world submission: the archived run submission_sources.json names for it has its
+    settings, and its policy.pt gives its 100 returns again."""
     from agents.submission_checks import gridworld_submission_checks
 
     compared, problems = gridworld_submission_checks(REPO / "results/gridworld", REPO / "leaderboard/submissions")
     assert not problems, "\n".join(problems)
-    assert compared >= 60
+    assert compared >= 90  # 21 submissions; two of them hold 20 seeds
