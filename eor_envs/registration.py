@@ -35,13 +35,18 @@ def _register_gridworld() -> None:
 MUJOCO_TASKS = (("Hopper", "hopper"), ("HalfCheetah", "halfcheetah"), ("Walker2d", "walker2d"))
 
 
+def _task_entry_points(family: str, task: str) -> dict:
+    """The id fixes the task: eor_envs.entry_points refuses a `task` keyword that names another one."""
+    return {"entry_point": f"eor_envs.entry_points:make_{task}_{family}_env",
+            "vector_entry_point": f"eor_envs.entry_points:make_{task}_{family}_vector_env"}
+
+
 def _register_mujoco_oracle() -> None:
     """eor/{Hopper,HalfCheetah,Walker2d}Oracle-v0: k-step rollouts in the true simulator."""
     for prefix, task in MUJOCO_TASKS:
         gym.register(
             id=f"eor/{prefix}Oracle-v0",
-            entry_point="eor_envs.mujoco.oracle:make_oracle_env",
-            vector_entry_point="eor_envs.mujoco.oracle:make_oracle_vector_env",
+            **_task_entry_points("oracle", task),
             kwargs={"task": task, "rollout_length": 5},
         )
 
@@ -51,8 +56,7 @@ def _register_learned_models() -> None:
     for prefix, task in MUJOCO_TASKS:
         gym.register(
             id=f"eor/{prefix}Model-v0",
-            entry_point="eor_envs.learned.env:make_model_env",
-            vector_entry_point="eor_envs.learned.env:make_model_vector_env",
+            **_task_entry_points("model", task),
             kwargs={"task": task, "rollout_length": 5, "penalty": None, "penalty_coef": None},
         )
 

@@ -168,3 +168,22 @@ def test_non_real_actions_are_refused_by_name(env_id, dtype):
     with pytest.raises(ValueError, match="actions must be real numbers"):
         vec.step(np.ones((2, *shape)).astype(dtype))
     vec.step(np.zeros((2, *shape), dtype=np.float32))  # the refused step changed nothing
+
+
+TASK_IDS = [i for i in IDS if "task" in gym.spec(i).kwargs]
+
+
+@pytest.mark.parametrize("env_id", TASK_IDS)
+def test_the_id_fixes_the_task(env_id):
+    """`task` is a registered keyword (spec.kwargs says which task an id is), but the id names the task: passing
+    another one would give, say, a Walker2d env under the Hopper id, so it is refused in both forms."""
+    task = gym.spec(env_id).kwargs["task"]
+    other = next(t for t in ("hopper", "walker2d") if t != task)
+    for build in (lambda **kw: make(env_id, **kw), lambda **kw: make_vec(env_id, 2, vectorization_mode=
+                                                                            "vector_entry_point", **kw)):
+        with pytest.raises(ValueError, match=f"{env_id} is the {task} task; task='{other}' cannot change it"):
+            build(task=other)
+        env = build(task=task)  # its own task, as the registry passes it, is accepted
+        assert env.spec.id == env_id and env.action_space.shape[-1] == (3 if task == "hopper" else 6)
+        env.close()
+    assert len(TASK_IDS) == 6  # {Hopper, HalfCheetah, Walker2d} x {Oracle, Model}
