@@ -160,23 +160,29 @@ def trusted_reference(env_id: str, dataset_id: str | None, strict: bool) -> tupl
         return None
 
 
-def validate_submission(obj: dict, strict_reference: bool = True, today: dt.date | None = None) -> dict:
-    """Check `obj` against the schema; return it unchanged or raise SubmissionError naming the field.
-
-    `strict_reference=False` accepts MuJoCo reference scores that cannot be checked here because the
-    dataset is not on this machine (the build); `eor submit` always checks them.
-    """
-    _keys(obj, "", TOP_FIELDS)
-    if _int(obj["schema_version"], "schema_version", 0, 10**6) != SCHEMA_VERSION:
-        raise SubmissionError("schema_version", f"must be {SCHEMA_VERSION}, got {obj['schema_version']}")
+def _algorithm(obj: dict) -> None:
     _str(obj["algorithm"], "algorithm", ALGORITHM, "1-64 letters, digits, spaces or ._+=,()[]-")
     if "](" in obj["algorithm"]:  # a markdown link
         raise SubmissionError("algorithm", f"must not contain '](', got {obj['algorithm']!r}")
     if obj["algorithm"] != " ".join(obj["algorithm"].split()):  # one spelling per name in the table
         raise SubmissionError("algorithm", f"must not end in or repeat spaces, got {obj['algorithm']!r}")
-    _str(obj["code_version"], "code_version", TEXT, "1-200 characters of [A-Za-z0-9 .,:;_+=/()@#~-]")
-    _str(obj["hardware"], "hardware", TEXT, "1-200 characters of [A-Za-z0-9 .,:;_+=/()@#~-]")
-    _str(obj["eor_version"], "eor_version", VERSION, "a version like 0.1.0")
+
+
+def _date(obj: dict, today: dt.date | None) -> None:
+    date = obj["date"]
+    try:
+        day = dt.date.fromisoformat(date) if isinstance(date, str) and DATE.fullmatch(date) else None
+    except ValueError:
+        day = None
+    if day is None:
+        raise SubmissionError("date", f"must be a date YYYY-MM-DD, got {date!r}")
+    today = today or dt.datetime.now(dt.timezone.utc).date()
+    if not dt.date(2020, 1, 1) <= day <= today + dt.timedelta(days=1):
+        raise SubmissionError("date", f"must lie between 2020-01-01 and today, got {date}")
+
+
+def _where(obj: dict) -> tuple[str, str | None, str]:
+    """(track, dataset_id, eval_env_id), consistent with one another."""
     track = obj["track"]
     if not isinstance(track, str) or track not in TRACKS:
         raise SubmissionError("track", f"must be one of {sorted(TRACKS)}, got {track!r}")
@@ -197,37 +203,56 @@ def validate_submission(obj: dict, strict_reference: bool = True, today: dt.date
         raise SubmissionError("eval_env_id", f"must be {expected_env!r} for dataset {dataset!r}, got {env_id!r}")
     if (track == "gridworld") != (env_id == GRIDWORLD_ENV_ID):
         raise SubmissionError("track", f"track {track!r} does not hold results on {env_id!r}")
-    episodes = _int(obj["episodes"], "episodes", 1, MAX_EPISODES)
-    _int(obj["num_envs"], "num_envs", 1, episodes)
+    return track, dataset, env_id
+
+
+def _seeds(obj: dict) -> list:
     seeds = _list(obj["seeds"], "seeds", hi=MAX_SEEDS)
     for i, s in enumerate(seeds):
         _int(s, f"seeds[{i}]", 0, MAX_SEED)
     if len(set(seeds)) != len(seeds):
         raise SubmissionError("seeds", f"must be distinct, got {seeds}")
+    return seeds
+
+
+def _returns(obj: dict, env_id: str, n_seeds: int, episodes: int) -> list:
     lo, hi = return_bounds(env_id)
-    returns = _list(obj["returns"], "returns", len(seeds))
+    returns = _list(obj["returns"], "returns", n_seeds)
     for i, row in enumerate(returns):
         for j, r in enumerate(_list(row, f"returns[{i}]", episodes)):
             _num(r, f"returns[{i}][{j}]", lo, hi)
+    return returns
+
+
+def _reference(obj: dict, env_id: str, dataset: str | None, strict: bool) -> tuple[float, float]:
     _keys(obj["reference_scores"], "reference_scores", ("min", "max"))
     ref = (_num(obj["reference_scores"]["min"], "reference_scores.min"),
            _num(obj["reference_scores"]["max"], "reference_scores.max"))
     if not ref[1] > ref[0]:
         raise SubmissionError("reference_scores", f"max must exceed min, got {ref}")
-    trusted = trusted_reference(env_id, dataset, strict_reference)
+    trusted = trusted_reference(env_id, dataset, strict)
     if trusted is not None and not np.allclose(ref, trusted, rtol=0, atol=SCORE_TOLERANCE):
         raise SubmissionError("reference_scores", f"must be the reference scores of {dataset or env_id}, "
                               f"{list(trusted)}, got {list(ref)}")
-    norm = _list(obj["normalized_scores"], "normalized_scores", len(seeds))
+    return ref
+
+
+def _normalized(obj: dict, n_seeds: int, episodes: int, returns: list | None, ref: tuple | None) -> None:
+    norm = _list(obj["normalized_scores"], "normalized_scores", n_seeds)
     for i, row in enumerate(norm):
         for j, x in enumerate(_list(row, f"normalized_scores[{i}]", episodes)):
             _num(x, f"normalized_scores[{i}][{j}]")
+    if returns is None or ref is None:  # (their own problems are reported) nothing to recompute from
+        return
     recomputed = normalize(returns, ref)
     bad = np.argwhere(~np.isclose(np.asarray(norm, dtype=float), recomputed, rtol=0, atol=SCORE_TOLERANCE))
     if len(bad):
         i, j = bad[0]
         raise SubmissionError(f"normalized_scores[{i}][{j}]", f"is {norm[i][j]} but the return {returns[i][j]} "
                               f"normalizes to {recomputed[i, j]}")
+
+
+def _budget(obj: dict, track: str) -> None:
     budget = obj["training_budget"]
     _keys(budget, "training_budget", BUDGET_FIELDS)
     _int(budget["gradient_steps"], "training_budget.gradient_steps", 0, 10**12)
@@ -237,16 +262,67 @@ def validate_submission(obj: dict, strict_reference: bool = True, today: dt.date
                               f"{track!r}, got {budget['dynamics']!r}")
     if budget["dynamics"] == "none" and rollouts != 0:
         raise SubmissionError("training_budget.rollouts_collected", f"must be 0 without dynamics, got {rollouts}")
-    date = obj["date"]
-    try:
-        day = dt.date.fromisoformat(date) if isinstance(date, str) and DATE.fullmatch(date) else None
-    except ValueError:
-        day = None
-    if day is None:
-        raise SubmissionError("date", f"must be a date YYYY-MM-DD, got {date!r}")
-    today = today or dt.datetime.now(dt.timezone.utc).date()
-    if not dt.date(2020, 1, 1) <= day <= today + dt.timedelta(days=1):
-        raise SubmissionError("date", f"must lie between 2020-01-01 and today, got {date}")
+
+
+def submission_problems(obj: dict, strict_reference: bool = True, today: dt.date | None = None
+                        ) -> list[SubmissionError]:
+    """Every problem of `obj`, in field order: each independent part of the schema is checked, and a part that needs
+    another (returns need the seeds and the env's bounds) is checked once that one passed. One problem per part."""
+    if not isinstance(obj, dict):
+        return [SubmissionError("<file>", f"must hold a JSON object, got {type(obj).__name__}")]
+    problems: list[SubmissionError] = []
+    problems += [SubmissionError(k, "unknown field") for k in sorted(set(obj) - set(TOP_FIELDS))]
+    problems += [SubmissionError(k, "missing") for k in TOP_FIELDS if k not in obj]
+
+    def attempt(check, *args, needs=(), after=()):
+        """check(obj, *args), its SubmissionError recorded. Skipped when a field in `needs` is missing or a value in
+        `after` (what an earlier check returned) is None: that problem is already reported."""
+        if any(k not in obj for k in needs) or any(a is None for a in after):
+            return None
+        try:
+            return check(obj, *args)
+        except SubmissionError as err:
+            problems.append(err)
+            return None
+
+    def version(o):
+        if _int(o["schema_version"], "schema_version", 0, 10**6) != SCHEMA_VERSION:
+            raise SubmissionError("schema_version", f"must be {SCHEMA_VERSION}, got {o['schema_version']}")
+
+    attempt(version, needs=("schema_version",))
+    attempt(_algorithm, needs=("algorithm",))
+    for key, pattern, what in (("code_version", TEXT, "1-200 characters of [A-Za-z0-9 .,:;_+=/()@#~-]"),
+                               ("hardware", TEXT, "1-200 characters of [A-Za-z0-9 .,:;_+=/()@#~-]"),
+                               ("eor_version", VERSION, "a version like 0.1.0")):
+        attempt(lambda o, k=key, p=pattern, w=what: _str(o[k], k, p, w), needs=(key,))
+    track, dataset, env_id = attempt(_where, needs=("track", "dataset_id", "eval_env_id")) or (None, None, None)
+    episodes = attempt(lambda o: _int(o["episodes"], "episodes", 1, MAX_EPISODES), needs=("episodes",))
+    attempt(lambda o: _int(o["num_envs"], "num_envs", 1, episodes), needs=("num_envs",), after=(episodes,))
+    seeds = attempt(_seeds, needs=("seeds",))
+    n_seeds = None if seeds is None else len(seeds)
+    returns = attempt(_returns, env_id, n_seeds, episodes, needs=("returns",), after=(env_id, n_seeds, episodes))
+    ref = attempt(_reference, env_id, dataset, strict_reference, needs=("reference_scores",), after=(env_id,))
+    attempt(_normalized, n_seeds, episodes, returns, ref, needs=("normalized_scores",), after=(n_seeds, episodes))
+    attempt(_budget, track, needs=("training_budget",), after=(track,))
+    attempt(_date, today, needs=("date",))
+    return problems
+
+
+def validate_submission(obj: dict, strict_reference: bool = True, today: dt.date | None = None) -> dict:
+    """Check `obj` against the schema; return it unchanged or raise SubmissionError naming the field.
+
+    Every problem is found (`submission_problems`): the error's `field` is the first's, its message lists them
+    all, one per line, and `errors` holds them. `strict_reference=False` accepts MuJoCo reference scores that cannot
+    be checked here because the dataset is not on this machine (the build); `eor submit` always checks them.
+    """
+    problems = submission_problems(obj, strict_reference, today)
+    if problems:
+        first = problems[0]
+        more = "".join(f"\n  {p}" for p in problems[1:])
+        err = SubmissionError(first.field, str(first).removeprefix(f"field {first.field!r}: ")
+                              + (f"\n  and {len(problems) - 1} more:{more}" if more else ""))
+        err.errors = problems
+        raise err
     return obj
 
 

@@ -89,6 +89,26 @@ def test_bad_submission_is_rejected_naming_the_field(submission, what, path, val
     assert f"field {field!r}" in str(info.value) and words in str(info.value), str(info.value)
 
 
+def test_every_problem_of_a_submission_is_reported_at_once(submission):
+    """A draft is fixed in one round: independent problems are all listed; a field that depends on a broken one
+    (the returns on the seeds) is not checked against it, so one mistake gives one problem."""
+    del submission["hardware"]
+    submission["date"] = "2026-13-01"
+    submission["returns"][1][2] = 31.0
+    submission["seeds"] = [0, 0, 1]  # broken seeds: the returns' length is not checked against them
+    submission["extra"] = 1
+    with pytest.raises(SubmissionError) as info:
+        validate_submission(submission)
+    fields = [e.field for e in info.value.errors]
+    assert fields == ["extra", "hardware", "seeds", "date"], str(info.value)
+    assert info.value.field == "extra" and str(info.value).startswith("field 'extra': unknown field\n  and 3 more:")
+    assert "field 'date': must be a date YYYY-MM-DD" in str(info.value)
+    submission["seeds"] = [0, 1, 2]  # now the returns are checked, and their problem reported beside the others
+    with pytest.raises(SubmissionError) as info:
+        validate_submission(submission)
+    assert [e.field for e in info.value.errors] == ["extra", "hardware", "returns[1][2]", "date"]
+
+
 @pytest.mark.parametrize("text, words", [
     ('{"a": NaN}', "NaN is not allowed"),
     ('{"a": Infinity}', "Infinity is not allowed"),
