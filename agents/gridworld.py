@@ -21,6 +21,7 @@ from eor_envs.atomic import atomic_write_json, read_json
 from eor_envs.gridworld.core import GridWorldParams
 
 from .common.checkpoint import remove_outputs, save_checkpoint
+from .common.provenance import with_start
 from .common.seeding import limit_threads, seed_everything
 from .gridworld_diagnostics import GridWorldDiagnostics
 from .mbpo import MBPO, MBPOConfig
@@ -165,10 +166,9 @@ def run_gridworld(spec: GridRunSpec, out_dir: str | Path, device: str = "cpu", r
     remove_outputs(run_dir, "history.pt", "policy.pt", "critics.pt")
     # device and threads are how the run was computed, not what it is (a run resumed with other ones continues):
     # kept beside the spec, since thread counts can change RAVL's last bits. `device`/`threads` are the latest
-    # start's; `computed_with` lists every (device, threads) the run's epochs were computed with.
-    computed_with = _computed_with(run_dir / "spec.json") if resume and (run_dir / "checkpoint.pt").is_file() else []
-    if {"device": device, "threads": threads} not in computed_with:
-        computed_with.append({"device": device, "threads": threads})
+    # start's; `computed_with` lists every (device, threads, code, cpu) the run's epochs were computed with.
+    earlier = _computed_with(run_dir / "spec.json") if resume and (run_dir / "checkpoint.pt").is_file() else []
+    computed_with = with_start(earlier, device, threads)  # with the code and the CPU (agents.common.provenance)
     atomic_write_json(run_dir / "spec.json", {**asdict(spec), "label": spec.label, "env_id": spec.env_id,
                                               "device": device, "threads": threads, "computed_with": computed_with},
                       indent=1)

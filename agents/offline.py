@@ -226,6 +226,7 @@ def train_offline(spec: OfflineSpec, out_dir: str | Path = "runs/offline", devic
     from eor_envs.evaluation import eval_env_for_dataset, evaluate
 
     from .common.checkpoint import remove_outputs, save_checkpoint
+    from .common.provenance import with_start
     from .common.seeding import limit_threads, seed_everything
     from .gridworld_diagnostics import DIAG_COLUMNS
     from .mbpo import MBPO, MBPOConfig
@@ -255,8 +256,11 @@ def train_offline(spec: OfflineSpec, out_dir: str | Path = "runs/offline", devic
         if old_sha is not None and old_sha != model_sha:  # e.g. the shipped model retrained in place
             raise ValueError(f"{run_dir} was trained in another learned model (sha256 {old_sha[:12]}..., now "
                              f"{(model_sha or 'none')[:12]}...); use another --out or --no-resume")
+    # how each start computed it (device, threads, code, CPU: agents.common.provenance); a run started over: this one
+    earlier = read_json(run_dir / "spec.json").get("computed_with", []) if resume and (
+        run_dir / "checkpoint.pt").is_file() else []
     meta = {**asdict(spec), "hyperparameters": hp, "eval_env": eval_env_for_dataset(spec.dataset_id), "device": device,
-            "model_sha256": model_sha}
+            "model_sha256": model_sha, "computed_with": with_start(earlier, device, threads)}
     atomic_write_json(run_dir / "spec.json", meta, indent=1)
     t0, c0 = time.time(), time.process_time()
 

@@ -7,7 +7,9 @@ import json
 
 import numpy as np
 import pytest
+import torch
 
+from agents.common.provenance import code_version, start_record
 from agents.mbpo import MBPO
 from agents.offline import ALGOS, TABLE5, OfflineSpec, final_scores, train_offline
 from eor_envs.evaluation import evaluate
@@ -57,6 +59,15 @@ def test_same_seed_same_metrics_and_resume_extends(dataset, tiny_model, tmp_path
     assert longer == a and len(final_scores(a)) == 3
     assert trained == [3]  # from the checkpoint: only the new epoch was trained
     assert (a / "metrics.csv").read_text().startswith(first_two)  # epochs 1-2's rows (timings too) kept
+    starts = json.loads((a / "spec.json").read_text())["computed_with"]  # resumed as started: one start listed
+    assert starts == [start_record("cpu", 1)] and starts[0]["code"] == code_version()
+    before = torch.get_num_threads()
+    try:
+        train_offline(_spec("mopo", tiny_model, epochs=4), tmp_path / "a", threads=2)  # another count: listed
+    finally:
+        torch.set_num_threads(before)  # the process's count, for the tests after this one
+    assert json.loads((a / "spec.json").read_text())["computed_with"] == [start_record("cpu", 1),
+                                                                         start_record("cpu", 2)]
 
 
 def test_a_run_dir_with_other_settings_is_not_continued(dataset, tiny_model, tmp_path):

@@ -13,6 +13,7 @@ import pytest
 import torch
 
 import eor_envs  # noqa: F401
+from agents.common.provenance import code_version
 from agents.gridworld import GridRunSpec, run_gridworld
 from agents.mbpo import MBPO, MBPOConfig
 from agents.oracle_patch import OraclePatch
@@ -287,7 +288,7 @@ def test_a_run_records_its_thread_count_and_repeats_at_it(tmp_path):
     assert _rows(a / "metrics.csv") == _rows(b / "metrics.csv")
     stored = json.loads((a / "spec.json").read_text())
     assert (stored["threads"], stored["device"]) == (2, "cpu")
-    assert stored["computed_with"] == [{"device": "cpu", "threads": 2}]
+    assert [(s["device"], s["threads"]) for s in stored["computed_with"]] == [("cpu", 2)]
     assert GridRunSpec.from_json(stored) == spec
 
 
@@ -302,9 +303,11 @@ def test_spec_json_lists_every_thread_count_a_resumed_run_was_computed_with(tmp_
         run = run_gridworld(longer, tmp_path, resume=True, threads=1)
         stored = json.loads((run / "spec.json").read_text())
         assert stored["threads"] == 1
-        assert stored["computed_with"] == [{"device": "cpu", "threads": 2}, {"device": "cpu", "threads": 1}]
-        run_gridworld(longer, tmp_path, resume=False, threads=1)  # started over: only this count
-        assert json.loads((run / "spec.json").read_text())["computed_with"] == [{"device": "cpu", "threads": 1}]
+        starts = stored["computed_with"]
+        assert [(s["device"], s["threads"]) for s in starts] == [("cpu", 2), ("cpu", 1)]
+        assert starts[0]["code"] == starts[1]["code"] == code_version() and starts[0]["cpu"] == starts[1]["cpu"]
+        run_gridworld(longer, tmp_path, resume=False, threads=1)  # started over: only this start
+        assert json.loads((run / "spec.json").read_text())["computed_with"] == [starts[1]]
     finally:
         torch.set_num_threads(before)
 
