@@ -22,7 +22,8 @@ Semantics of `TruncatedRolloutVectorEnv`:
     truncated. A terminated (or truncated) env stays done: further steps leave its observation
     unchanged, give reward 0 and repeat its done flags, until it is reset.
   * `info["edge_of_reach"]` flags next states that are edge-of-reach with respect to the env's
-    own start sampler and k, where the dynamics can decide it exactly (grid world).
+    own start sampler and k, where the dynamics can decide it exactly (grid world: a start box or a finite
+    start set; the key is absent where they cannot, e.g. MuJoCo or a custom sampler).
   * Infos follow Gymnasium's vector convention: each key comes with a boolean `"_key"` mask of the
     envs it is valid for (the dynamics' own keys: the envs that stepped). `reset(seed=...)` takes one
     int: every env draws from one generator (a list of per-env seeds is refused).

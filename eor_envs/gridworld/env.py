@@ -9,6 +9,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ..rollout import (
+    ArrayStarts,
     BoxStarts,
     SingleRolloutEnv,
     StartStates,
@@ -21,6 +22,7 @@ from ..rollout import (
 )
 from . import core
 from .core import DEFAULT_PARAMS, GridWorldParams
+from .point_reach import PointReach
 
 
 def _spaces(params: GridWorldParams):
@@ -74,6 +76,10 @@ class GridWorldDynamics:
         return core.step(states, actions, self.params), rew, np.zeros(len(states), dtype=bool), {}
 
     def edge_of_reach(self, next_states, k, starts):
+        if isinstance(starts, ArrayStarts):  # a finite start set (e.g. a dataset's states): the union of its boxes
+            if getattr(self, "_reach_of", None) is not starts:  # built once per sampler (sorting its states)
+                self._reach_of, self._reach = starts, PointReach(starts.states, self.params.max_step)
+            return self._reach.edge_of_reach(next_states, k)
         if not isinstance(starts, BoxStarts):
             return None
         params = GridWorldParams(goal=self.params.goal, start_low=tuple(starts.low), start_high=tuple(starts.high),
@@ -215,7 +221,8 @@ def make_rollout_vector_env(num_envs: int = 1, rollout_length: int = 10, goal=No
     ## Episode End
     Truncated after k steps; autoreset disabled (reset, or reset with `options={"reset_mask": m}`).
     `info["rollout_step"]` is t and `info["edge_of_reach"]` flags next states reachable at step k and at
-    no earlier step (exact; relative to the start box of the sampler, 11 < ||s||_inf <= 12 for k = 10).
+    no earlier step (exact; relative to the start box of the sampler, 11 < ||s||_inf <= 12 for k = 10, or to
+    an `ArrayStarts` set: sup-norm distance to the nearest start in (k - 1, k]; absent for other samplers).
     ## Arguments
     `num_envs`, `rollout_length` (k >= 1, default 10), `goal`, `starts` (a BoxStarts/ArrayStarts sampler).
     """

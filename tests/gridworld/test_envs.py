@@ -165,7 +165,23 @@ def test_rollout_env_with_custom_start_samplers():
     obs, info = arr.reset(seed=0)
     assert {tuple(o) for o in obs} <= {tuple(f) for f in fixed}
     _, _, _, _, info = arr.step(np.zeros((50, 2)))
-    assert "edge_of_reach" not in info  # not exactly known for an arbitrary state set
+    assert not info["edge_of_reach"].any()  # still at a start state: reachable at step 0
+    # a finite start set (a dataset's states): exact labels from the union of its points' reach boxes
+    apart = np.array([[0.0, 1.0], [20.0, 30.0]])  # too far apart for one's reach to cover the other's
+    arr = gym.make_vec("eor/GridWorldRollout-v0", num_envs=50, rollout_length=3, starts=ArrayStarts(apart))
+    arr.reset(seed=0)
+    labels = [arr.step(np.ones((50, 2)))[-1]["edge_of_reach"] for _ in range(3)]
+    assert not labels[0].any() and not labels[1].any() and labels[2].all()
+    arr = gym.make_vec("eor/GridWorldRollout-v0", num_envs=50, rollout_length=3, starts=ArrayStarts(fixed))
+    arr.reset(seed=0)
+    labels = [arr.step(np.ones((50, 2)))[-1]["edge_of_reach"] for _ in range(3)]
+    # from (0, 1), three steps of +1 end at (3, 4): 1 from the start (2, 3), so reachable at step 1: not the edge
+    assert labels[2].any() and not labels[2].all() and not labels[0].any()
+    obs, _ = arr.reset(options={"states": np.tile([[2.0, 3.0]], (50, 1))})
+    for _ in range(3):
+        obs, _, _, _, info = arr.step(np.tile([[1.0, 0.0]], (50, 1)))
+    # (5, 3) is 3 from (2, 3) in the sup norm and 5 from (0, 1): reachable at step 3, not before, so on the edge
+    assert (obs == [5.0, 3.0]).all() and info["edge_of_reach"].all()
 
 
 def test_single_rollout_env_is_a_vector_env_of_one():
