@@ -31,6 +31,7 @@ Semantics of `TruncatedRolloutVectorEnv`:
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 from typing import Any, Protocol, runtime_checkable
 
@@ -157,6 +158,22 @@ def batch_of_one(value, shape: tuple, what: str = "action") -> np.ndarray:
     if value.shape != tuple(shape):
         raise ValueError(f"{what} must have shape {tuple(shape)}, got {value.shape}")
     return value[None]
+
+
+def require_finite(a: np.ndarray, name: str) -> None:
+    """ValueError naming the first NaN or inf entry of `a` and its index (a batch [n, d]: env and component)."""
+    if not np.isfinite(a).all():
+        bad = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
+        raise ValueError(f"{name} must be finite; got {a[bad]} at index {bad}")
+
+
+def single_env_error(err: ValueError) -> ValueError:
+    """A vector env's error about a batch of one, in the single env's terms: "shape [1, 6], got (1, 5)" becomes
+    "shape [6], got (5,)" and "at index (0, 2)" becomes "at index 2", the shapes and indices the user gave."""
+    msg = re.sub(r"shape \[1, ([^\]]+)\]", r"shape [\1]", str(err))
+    msg = re.sub(r"got \(1, ([^)]*)\)", lambda m: f"got ({m.group(1)}{'' if ',' in m.group(1) else ','})", msg)
+    msg = re.sub(r"at index \(0, (\d+)\)", r"at index \1", msg)
+    return type(err)(msg)
 
 
 def inner_np_random(attr: str) -> property:
@@ -310,11 +327,18 @@ class SingleRolloutEnv(gym.Env):
         opts = None
         if options := reset_options(options):  # single-env options hold one state; the vector env wants a batch
             opts = {k: np.asarray(v)[None] if k != "reset_mask" else v for k, v in options.items()}
-        obs, info = self.vector_env.reset(seed=seed, options=opts)
+        try:
+            obs, info = self.vector_env.reset(seed=seed, options=opts)
+        except ValueError as err:  # checked as a batch of one: say it in the single env's shapes
+            raise single_env_error(err) from None
         return obs[0], _unbatch(info)
 
     def step(self, action):
-        obs, rew, term, trunc, info = self.vector_env.step(batch_of_one(action, self.action_space.shape))
+        batch = batch_of_one(action, self.action_space.shape)  # (its error is in the single env's terms already)
+        try:
+            obs, rew, term, trunc, info = self.vector_env.step(batch)
+        except ValueError as err:
+            raise single_env_error(err) from None
         return obs[0], float(rew[0]), bool(term[0]), bool(trunc[0]), _unbatch(info)
 
     np_random = inner_np_random("vector_env")

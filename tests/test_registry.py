@@ -187,3 +187,30 @@ def test_the_id_fixes_the_task(env_id):
         assert env.spec.id == env_id and env.action_space.shape[-1] == (3 if task == "hopper" else 6)
         env.close()
     assert len(TASK_IDS) == 6  # {Hopper, HalfCheetah, Walker2d} x {Oracle, Model}
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_a_single_envs_errors_give_its_own_shapes(env_id):
+    """The single form steps a vector env of one, but its errors name what the user gave: an action's index, not
+    (0, i) of the batch, and a start state's shape, not [1, d]."""
+    env = make(env_id)
+    env.reset(seed=0)
+    action = np.zeros(env.action_space.shape)
+    action[-1] = np.nan
+    with pytest.raises(ValueError, match=rf"actions must be finite; got nan at index {len(action) - 1}$"):
+        env.step(action)
+    task = gym.spec(env_id).kwargs.get("task")
+    if env_id.startswith("eor/GridWorld"):
+        bad, match = {"states": np.zeros(3)}, r"states\"?\]? must have shape [\[(]2,?[\])], got \(3,\)$"
+    elif "Oracle" in env_id:
+        from eor_envs.mujoco.tasks import get_task
+
+        nq, nv = get_task(task).nq, get_task(task).nv
+        bad = {"qpos": np.zeros(nq - 1), "qvel": np.zeros(nv)}
+        match = rf"qpos must have shape \[{nq}\].*got \({nq - 1},\)$"
+    else:
+        dim = env.observation_space.shape[0]
+        bad, match = {"observations": np.zeros(dim + 1)}, rf"must have shape \[{dim}\], got \({dim + 1},\)$"
+    with pytest.raises(ValueError, match=match):
+        env.reset(options=bad)
+    env.close()

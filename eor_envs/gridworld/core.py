@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..rollout import real_array
+from ..rollout import real_array, require_finite
 
 STATE_DIM = 2
 ACTION_DIM = 2
@@ -58,9 +58,7 @@ def _validate(x, name: str, dim: int, num: int | None) -> np.ndarray:
     a = real_array(x, name, np.float64)
     if a.ndim != 2 or a.shape[1] != dim or (num is not None and a.shape[0] != num):
         raise ValueError(f"{name} must have shape [{num if num is not None else 'n'}, {dim}], got {a.shape}")
-    if not np.isfinite(a).all():
-        bad = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
-        raise ValueError(f"{name} must be finite; got {a[bad]} at index {bad}")
+    require_finite(a, name)
     return a
 
 

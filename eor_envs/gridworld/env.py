@@ -19,6 +19,7 @@ from ..rollout import (
     check_seed,
     inner_np_random,
     reset_options,
+    single_env_error,
 )
 from . import core
 from .core import DEFAULT_PARAMS, GridWorldParams
@@ -195,7 +196,11 @@ class GridWorldEnv(gym.Env):
         # A single env does not autoreset (the vector core's NEXT_STEP mode would start a new episode here).
         if self._ended:
             raise gym.error.ResetNeeded(f"the episode was truncated at step {self.params.horizon}: call reset()")
-        obs, rew, term, trunc, info = self._vec.step(batch_of_one(action, self.action_space.shape))
+        batch = batch_of_one(action, self.action_space.shape)  # (its error is in the single env's terms already)
+        try:
+            obs, rew, term, trunc, info = self._vec.step(batch)
+        except ValueError as err:  # checked as a batch of one: say it in the single env's shapes
+            raise single_env_error(err) from None
         self._ended = bool(term[0] or trunc[0])
         return obs[0], float(rew[0]), bool(term[0]), bool(trunc[0]), info
 

@@ -26,7 +26,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from ..rollout import check_count, real_array
+from ..rollout import check_count, real_array, require_finite
 from .ensemble import GaussianEnsemble, InferenceForward
 from .penalties import get_penalty
 
@@ -75,8 +75,7 @@ class LearnedModelDynamics:
         a = real_array(actions, "actions", np.float64)
         if a.shape != (num, self.act_dim):
             raise ValueError(f"actions must have shape [{num}, {self.act_dim}], got {a.shape}")
-        if not np.isfinite(a).all():
-            raise ValueError("actions must be finite (got NaN or inf)")
+        require_finite(a, "actions")
         return np.clip(a, self.single_action_space.low, self.single_action_space.high)
 
     def states_from_options(self, options: dict, num: int) -> np.ndarray | None:
@@ -84,6 +83,9 @@ class LearnedModelDynamics:
         `{"qpos", "qvel"}` (observed with the task), so that oracle and model envs share start states."""
         key = next((k for k in ("observations", "states") if k in options), None)
         if key is not None:
+            if given := [k for k in ("observations", "states", "qpos", "qvel") if k in options and k != key]:
+                raise ValueError(f"reset options give the start states twice ({key!r} and {given}): give either "
+                                 "'observations' or both 'qpos' and 'qvel'")
             obs = real_array(options.pop(key), key, np.float64)
         elif "qpos" in options and "qvel" in options and self.observe_fn is not None:
             obs = self.observe_fn(options.pop("qpos"), options.pop("qvel"), num)  # checks their shapes, finiteness
@@ -93,8 +95,9 @@ class LearnedModelDynamics:
             return None
         if options:
             raise ValueError(f"unknown reset options {sorted(options)}")
-        if obs.shape != (num, self.obs_dim) or not np.isfinite(obs).all():
-            raise ValueError(f"start observations must be finite with shape [{num}, {self.obs_dim}], got {obs.shape}")
+        if obs.shape != (num, self.obs_dim):
+            raise ValueError(f"start observations must have shape [{num}, {self.obs_dim}], got {obs.shape}")
+        require_finite(obs, "start observations")
         return obs
 
     def observe(self, states: np.ndarray) -> np.ndarray:

@@ -30,7 +30,15 @@ import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
-from ..rollout import ArrayStarts, SingleRolloutEnv, StartStates, TruncatedRolloutVectorEnv, check_count, real_array
+from ..rollout import (
+    ArrayStarts,
+    SingleRolloutEnv,
+    StartStates,
+    TruncatedRolloutVectorEnv,
+    check_count,
+    real_array,
+    require_finite,
+)
 from .starts import V5ResetStarts, dataset_start_states
 from .tasks import TaskSpec, get_task, task_from_dataset_id
 
@@ -109,9 +117,7 @@ class MujocoOracleDynamics:
             a = a.astype(np.float64)
         if a.ndim != 2 or a.shape != (num, self.task.act_dim):
             raise ValueError(f"{self.task.gym_id} actions must have shape [{num}, {self.task.act_dim}], got {a.shape}")
-        if not np.isfinite(a).all():
-            bad = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
-            raise ValueError(f"actions must be finite; got {a[bad]} at index {bad}")
+        require_finite(a, "actions")
         with np.errstate(over="ignore"):
             cost_finite = np.isfinite(np.square(a).sum(axis=1))
         if not cost_finite.all():  # v5's arithmetic would give the reward -inf, and no flag would say so
