@@ -160,6 +160,12 @@ def batch_of_one(value, shape: tuple, what: str = "action") -> np.ndarray:
     return value[None]
 
 
+def refuse_render_mode(render_mode) -> None:
+    """Rollout envs have no render modes; gym.make and gym.make_vec pass one only when the user gives it."""
+    if render_mode is not None:
+        raise ValueError(f"rollout envs do not render (render_modes []), got render_mode={render_mode!r}")
+
+
 def require_finite(a: np.ndarray, name: str) -> None:
     """ValueError naming the first NaN or inf entry of `a` and its index (a batch [n, d]: env and component)."""
     if not np.isfinite(a).all():
@@ -316,8 +322,7 @@ class SingleRolloutEnv(gym.Env):
     def __init__(self, vector_env: TruncatedRolloutVectorEnv, render_mode: str | None = None):
         if vector_env.num_envs != 1:
             raise ValueError("SingleRolloutEnv wraps a vector env with num_envs == 1")
-        if render_mode is not None:  # gym.make passes it only when the user gives one
-            raise ValueError(f"rollout envs do not render (render_modes []), got render_mode={render_mode!r}")
+        refuse_render_mode(render_mode)
         self.vector_env = vector_env
         self.observation_space = vector_env.single_observation_space
         self.action_space = vector_env.single_action_space

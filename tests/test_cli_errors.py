@@ -153,3 +153,23 @@ def test_the_study_refuses_flags_it_would_ignore(tmp_path, capsys, flag):
     assert main(["reproduce", "gridworld", "--preset", "study", "--out", str(tmp_path), *flag]) == 2
     assert f"{flag[0]} would be ignored" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())  # nothing started
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["model", "eval", "--starts", "0"], "eor model eval: error: argument --starts: must be >= 1, got 0"),
+    (["model", "eval", "--horizons", "1", "0"], "eor model eval: error: argument --horizons: must be >= 1, got 0"),
+    (["model", "train", "--dataset", "eor/hopper/medium-v0", "--members", "0"],
+     "eor model train: error: argument --members: must be >= 1, got 0"),
+])
+def test_model_commands_refuse_bad_counts_by_their_flags(capsys, argv, message):
+    with pytest.raises(SystemExit) as exit_:
+        main(argv)
+    assert exit_.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_model_commands_report_in_the_cli_form(tmp_path, capsys):
+    """`eor model ...: error: ...`, as every command: a directory given as the model is named as one."""
+    assert main(["model", "eval", "--model", str(tmp_path)]) == 2
+    assert f"eor model eval: error: {tmp_path} is a directory, not a learned model file" in capsys.readouterr().err
+    assert main(["model", "train", "--dataset", "eor/gridworld/random-v0", "--out", str(tmp_path / "m.pt")]) == 2
+    assert capsys.readouterr().err.startswith("eor model train: error: eor/gridworld/random-v0: not a MuJoCo")

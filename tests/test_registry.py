@@ -152,6 +152,8 @@ def test_single_env_np_random_is_the_one_episodes_draw_from(env_id):
 def test_rollout_envs_refuse_a_render_mode(env_id):
     with pytest.raises(ValueError, match="do not render"):
         make(env_id, render_mode="rgb_array")
+    with pytest.raises(ValueError, match="do not render"):  # the vector form too (not a TypeError)
+        make_vec(env_id, 2, vectorization_mode="vector_entry_point", render_mode="rgb_array")
 
 
 @pytest.mark.parametrize("env_id", IDS)

@@ -44,8 +44,11 @@ class GridWorldParams:
             raise ValueError(f"GridWorldParams must be finite: {self}")
         if int(self.horizon) != self.horizon:
             raise ValueError(f"horizon must be an integer, got {self.horizon}")
-        if self.max_step <= 0 or self.horizon < 1 or not 0.0 <= self.gamma < 1.0:
-            raise ValueError(f"invalid GridWorldParams: {self}")
+        for bad, rule, value in ((self.max_step <= 0, "max_step must be > 0", self.max_step),
+                                 (self.horizon < 1, "horizon must be >= 1", self.horizon),
+                                 (not 0.0 <= self.gamma < 1.0, "gamma must be in [0, 1)", self.gamma)):
+            if bad:
+                raise ValueError(f"{rule}, got {value}")
         if np.any(np.asarray(self.start_low) > np.asarray(self.start_high)):
             raise ValueError(f"start_low {self.start_low} must be <= start_high {self.start_high}")
         object.__setattr__(self, "goal_array", np.asarray(self.goal, dtype=np.float64))

@@ -18,6 +18,7 @@ from ..rollout import (
     check_count,
     check_seed,
     inner_np_random,
+    refuse_render_mode,
     reset_options,
     single_env_error,
 )
@@ -213,7 +214,8 @@ class GridWorldEnv(gym.Env):
 
 # ----------------------------------------------------------------------------- rollout env
 def make_rollout_vector_env(num_envs: int = 1, rollout_length: int = 10, goal=None,
-                            starts: StartStates | None = None) -> TruncatedRolloutVectorEnv:
+                            starts: StartStates | None = None, render_mode: str | None = None
+                            ) -> TruncatedRolloutVectorEnv:
     """Vector entry point of `eor/GridWorldRollout-v0`: k-step truncated rollouts from mu0.
 
     ## Description
@@ -231,6 +233,7 @@ def make_rollout_vector_env(num_envs: int = 1, rollout_length: int = 10, goal=No
     ## Arguments
     `num_envs`, `rollout_length` (k >= 1, default 10), `goal`, `starts` (a BoxStarts/ArrayStarts sampler).
     """
+    refuse_render_mode(render_mode)
     params = _params(goal)
     starts = starts if starts is not None else BoxStarts(params.start_low, params.start_high)
     return TruncatedRolloutVectorEnv(GridWorldDynamics(params), starts, num_envs, rollout_length)

@@ -19,7 +19,7 @@ from ..atomic import check_output_path
 
 
 def add_parser(subparsers, command: str) -> None:
-    from ..cli import seed  # (eor_envs.cli imports this module when it builds its parser)
+    from ..cli import count, seed  # (eor_envs.cli imports this module when it builds its parser)
 
     p = subparsers.add_parser(command, help="learned dynamics models: train, eval",
                               description="Train a dynamics ensemble on a dataset, or evaluate one against the oracle.")
@@ -31,15 +31,16 @@ def add_parser(subparsers, command: str) -> None:
     what.add_argument("--all", action="store_true",
                       help="every MuJoCo dataset id whose shipped model file does not exist yet")
     t.add_argument("--out", help="model file, with one --dataset (default: the dataset's shipped location)")
-    t.add_argument("--checkpoint", help="resumable training state (default: see `eor model --help`)")
-    t.add_argument("--max-epochs", type=int, default=None, help="cap on epochs (default: early stopping only)")
-    t.add_argument("--members", type=int, default=7)
-    t.add_argument("--elites", type=int, default=5)
-    t.add_argument("--hidden", type=int, nargs="+", default=[200, 200, 200, 200])
-    t.add_argument("--batch-size", type=int, default=256)
+    t.add_argument("--checkpoint", help="resumable training state, deleted once the model is saved (default: "
+                   "runs/model-checkpoints/<task>-<name>-v0.ckpt, or <out>.ckpt with --out)")
+    t.add_argument("--max-epochs", type=count(), default=None, help="cap on epochs (default: early stopping only)")
+    t.add_argument("--members", type=count(), default=7)
+    t.add_argument("--elites", type=count(), default=5)
+    t.add_argument("--hidden", type=count(), nargs="+", default=[200, 200, 200, 200])
+    t.add_argument("--batch-size", type=count(), default=256)
     t.add_argument("--lr", type=float, default=1e-3)
     t.add_argument("--seed", type=seed(), default=0)
-    t.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    t.add_argument("--threads", type=count(), default=1, help="torch threads (default 1)")
     t.add_argument("--half", action="store_true", help="store the weights as float16 (half the file size)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.set_defaults(func=_reporting_errors(_train))
@@ -47,8 +48,8 @@ def add_parser(subparsers, command: str) -> None:
     e = sub.add_parser("eval", help="per-horizon error and per-step reward vs the oracle (table 3)")
     e.add_argument("--dataset", help="dataset id (default: the one the model was trained on)")
     e.add_argument("--model", help="model file (default: the dataset's shipped model)")
-    e.add_argument("--starts", type=int, default=1000, help="number of start states")
-    e.add_argument("--horizons", type=int, nargs="+", default=[1, 5, 10])
+    e.add_argument("--starts", type=count(), default=1000, help="number of start states")
+    e.add_argument("--horizons", type=count(), nargs="+", default=[1, 5, 10])
     e.add_argument("--actions", choices=("dataset", "random", "policy"), default="dataset",
                    help="dataset: the data's next actions; random: uniform; policy: a trained actor in closed "
                         "loop (default: the task's shipped expert; see --policy)")
@@ -65,7 +66,7 @@ def _reporting_errors(func):
         try:
             return func(args)
         except (ValueError, FileNotFoundError) as err:
-            print(f"eor model {args.model_command}: {err}", file=sys.stderr)
+            print(f"eor model {args.model_command}: error: {err}", file=sys.stderr)
             return 2
     return run
 

@@ -144,7 +144,11 @@ class LearnedModelDynamics:
             penalty = np.zeros(n)
             penalized = reward
         else:
-            penalty = self.penalty_fn(means, stds).double().numpy()
+            penalty = self.penalty_fn(means, stds)
+            if not isinstance(penalty, torch.Tensor) or tuple(penalty.shape) != (n,):
+                raise ValueError(f"penalty {self.penalty_name!r} must return a tensor of shape [{n}] (one value per "
+                                 f"env), got {type(penalty).__name__} of shape {tuple(getattr(penalty, 'shape', ()))}")
+            penalty = penalty.double().numpy()
             penalized = reward - self.penalty_coef * penalty
         terminated = np.asarray(self.termination_fn(next_obs), dtype=bool)
         # As the oracle does with a diverged simulation: a non-finite prediction ends the rollout, keeps the

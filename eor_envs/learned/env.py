@@ -80,7 +80,9 @@ def make_model_vector_env(num_envs: int = 1, task: str | TaskSpec | None = None,
     data_task = task_from_dataset_id(dataset_id)
     spec = data_task if task is None else get_task(task)
     if spec.name != data_task.name:
-        raise ValueError(f"dataset {dataset_id!r} is a {data_task.name} dataset, not {spec.name}")
+        raise ValueError(f"dataset {dataset_id!r} is a {data_task.name} dataset, not {spec.name}" if explicit_dataset
+                         else f"model {saved.path} is a {data_task.name} model (trained on {dataset_id!r}), not a "
+                         f"{spec.name} one")
     cfg = saved.model.config
     if (cfg.obs_dim, cfg.act_dim) != (spec.obs_dim, spec.act_dim):
         raise ValueError(f"model {saved.path} has obs/act dims ({cfg.obs_dim}, {cfg.act_dim}); "

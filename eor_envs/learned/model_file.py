@@ -55,6 +55,8 @@ def save_model(path: str | os.PathLike, model: GaussianEnsemble, dataset_id: str
 def load_model(path: str | os.PathLike) -> SavedModel:
     """Read a model file written by :func:`save_model` (weights always come back as float32)."""
     path = os.fspath(path)
+    if os.path.isdir(path):
+        raise ValueError(f"{path} is a directory, not a learned model file (give the .pt file)")
     if not os.path.isfile(path):
         raise FileNotFoundError(f"no learned model at {path}; train one with `eor model train --dataset ID`")
     try:
@@ -82,8 +84,11 @@ def check_dataset(saved: SavedModel, dataset_id: str, dataset_checksum: str | No
     """Refuse to use `saved` with any dataset but the one it was trained on (checksum None: the id only); a
     different checksum passes when both content fingerprints are known and match (another CPU's rounding)."""
     if dataset_id != saved.dataset_id:
-        raise ValueError(f"model {saved.path} was trained on dataset {saved.dataset_id!r}, not {dataset_id!r}; "
-                         f"train a model for it with `eor model train --dataset {dataset_id}`")
+        from ..data.ids import MUJOCO_IDS
+
+        fix = (f"train a model for it with `eor model train --dataset {dataset_id}`" if dataset_id in MUJOCO_IDS
+               else "models are of MuJoCo datasets' dynamics")
+        raise ValueError(f"model {saved.path} was trained on dataset {saved.dataset_id!r}, not {dataset_id!r}; {fix}")
     same_content = (dataset_content is not None and saved.dataset_content is not None
                     and not compare_fingerprints(saved.dataset_content, dataset_content, "dataset"))
     if dataset_checksum is not None and dataset_checksum != saved.dataset_checksum and not same_content:

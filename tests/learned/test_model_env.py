@@ -120,8 +120,14 @@ def test_model_is_refused_with_another_dataset(dataset, tiny_model, other_episod
     write_minari_dataset(OTHER_DATASET_ID, other_episodes)
     with pytest.raises(ValueError, match="trained on dataset 'eor/hopper/random-v0', not 'eor/hopper/medium-v0'"):
         make_model_vector_env(2, dataset_id=OTHER_DATASET_ID, model_path=tiny_model)
-    with pytest.raises(ValueError, match="is a hopper dataset, not halfcheetah"):  # e.g. eor/HalfCheetahModel-v0
+    # e.g. eor/HalfCheetahModel-v0 with a hopper model and no dataset: the model is what is wrong
+    with pytest.raises(ValueError, match=r"is a hopper model \(trained on 'eor/hopper/random-v0'\), not a halfcheetah"):
         make_model_vector_env(2, task="halfcheetah", model_path=tiny_model)
+    with pytest.raises(ValueError, match="model .* was trained on dataset 'eor/hopper/random-v0', not 'eor/gridworld/"
+                                         "random-v0'; models are of MuJoCo datasets' dynamics"):  # no `eor model train`
+        make_model_vector_env(2, dataset_id="eor/gridworld/random-v0", model_path=tiny_model)
+    with pytest.raises(ValueError, match="is a directory, not a learned model file"):
+        make_model_vector_env(2, dataset_id=DATASET_ID, model_path=tiny_model.parent)
 
 
 def test_model_is_refused_with_a_changed_dataset(tiny_model, other_episodes):
@@ -294,3 +300,15 @@ def test_half_an_oracle_state_is_named(dataset, tiny_model):
                               (np.array([[np.nan, *[0.0] * 5]] * 2), np.zeros((2, 6)), "must be finite")):
         with pytest.raises(ValueError, match=words):
             env.reset(options={"qpos": qpos, "qvel": qvel})
+
+
+def test_a_registered_penalty_of_the_wrong_shape_is_named(dataset, tiny_model, monkeypatch):
+    from eor_envs.learned import penalties
+
+    monkeypatch.setattr(penalties, "_PENALTIES", dict(penalties._PENALTIES))  # keep the registry clean
+    penalties.register_penalty("per-dim", lambda means, stds: stds.mean(dim=0))  # [n, d]: forgot to reduce d
+    env = make_model_vector_env(4, dataset_id=dataset, model_path=tiny_model, penalty="per-dim")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"penalty 'per-dim' must return a tensor of shape \[4\] \(one value per "
+                                         r"env\), got Tensor of shape \(4, 12\)"):
+        env.step(np.zeros((4, 3)))
