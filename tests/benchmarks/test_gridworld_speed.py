@@ -50,3 +50,22 @@ def test_full_k10_rollout_pass(benchmark, mode, n):
     trunc = benchmark.pedantic(_rollout_pass, args=(env, actions), rounds=rounds, iterations=1, warmup_rounds=1)
     assert np.all(trunc)
     _record(benchmark, n * K)
+
+
+def test_vector_step_50k_with_labels_from_30k_dataset_starts(benchmark):
+    """Edge-of-reach labels against a finite start set (ArrayStarts of 30,000 states, a grid dataset's size): the
+    strip index of eor_envs.gridworld.point_reach (brute force would be 1.5e9 distance pairs a step)."""
+    from eor_envs.rollout import ArrayStarts
+
+    n, rng = 50_000, np.random.default_rng(0)
+    starts = ArrayStarts(rng.uniform(-30, 30, size=(30_000, 2)))
+    env = gym.make_vec("eor/GridWorldRollout-v0", num_envs=n, rollout_length=K, starts=starts)
+    actions = rng.uniform(-1, 1, size=(n, 2))
+    # each round: the first step of fresh rollouts (k = 10: reach radii 9 and 10, the study's setting)
+    def fresh():
+        env.reset(seed=0)  # (returns nothing: pedantic reads a setup's return value as the call's arguments)
+
+    _, _, _, _, info = benchmark.pedantic(env.step, args=(actions,), setup=fresh, rounds=20, iterations=1,
+                                          warmup_rounds=2)
+    assert info["edge_of_reach"].shape == (n,)
+    _record(benchmark, n)
