@@ -266,8 +266,9 @@ def _budget(obj: dict, track: str) -> None:
 
 def submission_problems(obj: dict, strict_reference: bool = True, today: dt.date | None = None
                         ) -> list[SubmissionError]:
-    """Every problem of `obj`, in field order: each independent part of the schema is checked, and a part that needs
-    another (returns need the seeds and the env's bounds) is checked once that one passed. One problem per part."""
+    """Every problem of `obj`: unknown and missing fields, then each part of the schema in its order. A part that
+    needs another (the returns need the seeds and the env's bounds) is checked only once that one passed, so one
+    mistake gives one problem; within a part, the first problem."""
     if not isinstance(obj, dict):
         return [SubmissionError("<file>", f"must hold a JSON object, got {type(obj).__name__}")]
     problems: list[SubmissionError] = []
