@@ -142,7 +142,8 @@ def test_the_offline_pages_archive_table_matches_results_offline(monkeypatch):
     monkeypatch.chdir(REPO)  # the second block names its archive relative to the checkout's root
     doc = REPO / "docs" / "offline.md"
     assert [source for source, _, _ in blocks(doc.read_text())] == [
-        "eor train --summarize", "eor train --summarize --archive-dir results/offline_20"]
+        "eor train --summarize", "eor train --summarize --archive-dir results/offline_20",
+        "eor train --summarize --archive-dir results/offline_50"]
     assert refresh(doc, ARCHIVE, check=True) == ([], 0), "run `make study-docs` after `eor train --archive`"
 
 

@@ -136,6 +136,8 @@ def test_the_leaderboard_submissions_agree_with_the_offline_archive():
     # the 20-epoch runs, kept apart: their names are the 70-epoch runs' (a run's name has no epoch count)
     compared, problems = offline_submission_checks(REPO / "results/offline_20", REPO / "leaderboard/submissions")
     assert not problems and compared >= 4  # Oracle, MOPO, MBPO, RAVL: seed 0 each
+    compared, problems = offline_submission_checks(REPO / "results/offline_50", REPO / "leaderboard/submissions")
+    assert not problems and compared >= 2  # MBPO's 50-epoch seeds 0 and 1
 
 
 def test_the_grid_world_submissions_are_reproduced_by_the_archive():
