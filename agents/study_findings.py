@@ -102,7 +102,7 @@ FINDINGS = (
             _oracle_k10_w256, "learned", "count", (2, 3)),
     Finding("c2", "SAC-OraclePatch, goal (2, 4)", _oracle_near_goal, "learned", "count", (3, 3)),
     Finding("c3", "SAC-OraclePatch, k = 10, a 50-epoch buffer (50 or 100 epochs, any patch schedule)",
-            _oracle_k10_ret50, "learned", "count", (3, 5)),
+            _oracle_k10_ret50, "learned", "count", (3, 6)),
     Finding("c4", "SAC-OraclePatch, k = 10, alpha fixed at 0.01, table 6's buffer",
             _oracle_k10_a001, "learned", "count", (1, 3)),
     Finding("c5", "SAC-OraclePatch, every other setting (k = 5 at the paper's goal; k = 10 at width 64 with "
@@ -181,7 +181,8 @@ def findings_table(root: Path, findings: tuple[Finding, ...] = FINDINGS) -> str:
         md += "| " + " | ".join(cells) + " |\n"
     done, planned = study_progress(root)
     return md + (f"\nThe archive holds {done} of the {planned} runs of `--preset study`"
-                 + (f"; the other {planned - done} are listed by `eor reproduce gridworld --preset study --pending`."
+                 + (f"; {'the other one is' if planned - done == 1 else f'the other {planned - done} are'} listed by "
+                    "`eor reproduce gridworld --preset study --pending`."
                     if done < planned else ": the study is complete.") + "\n")
 
 
