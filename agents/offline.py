@@ -251,16 +251,15 @@ def train_offline(spec: OfflineSpec, out_dir: str | Path = "runs/offline", devic
     if not resume:
         remove_outputs(run_dir, "policy.pt", "critics.pt")  # a finished run's (MBPO drops the checkpoint and metrics)
     model_sha = _model_sha256(env)
-    if resume and (run_dir / "checkpoint.pt").is_file():
-        old_sha = read_json(run_dir / "spec.json").get("model_sha256")
-        if old_sha is not None and old_sha != model_sha:  # e.g. the shipped model retrained in place
-            raise ValueError(f"{run_dir} was trained in another learned model (sha256 {old_sha[:12]}..., now "
-                             f"{(model_sha or 'none')[:12]}...); use another --out or --no-resume")
-    # how each start computed it (device, threads, code, CPU: agents.common.provenance); a run started over: this one
-    earlier = read_json(run_dir / "spec.json").get("computed_with", []) if resume and (
-        run_dir / "checkpoint.pt").is_file() else []
+    # the run this one continues (a run started over continues none)
+    old = read_json(run_dir / "spec.json") if resume and (run_dir / "checkpoint.pt").is_file() else {}
+    old_sha = old.get("model_sha256")
+    if old_sha is not None and old_sha != model_sha:  # e.g. the shipped model retrained in place
+        raise ValueError(f"{run_dir} was trained in another learned model (sha256 {old_sha[:12]}..., now "
+                         f"{(model_sha or 'none')[:12]}...); use another --out or --no-resume")
+    # how each start computed it: device, threads, code, CPU (agents.common.provenance)
     meta = {**asdict(spec), "hyperparameters": hp, "eval_env": eval_env_for_dataset(spec.dataset_id), "device": device,
-            "model_sha256": model_sha, "computed_with": with_start(earlier, device, threads)}
+            "model_sha256": model_sha, "computed_with": with_start(old.get("computed_with", []), device, threads)}
     atomic_write_json(run_dir / "spec.json", meta, indent=1)
     t0, c0 = time.time(), time.process_time()
 

@@ -28,10 +28,7 @@ def _with_task(family: str, vector: bool, prefix: str, task: str):
 
     def make(**kwargs):
         from .mujoco.tasks import get_task
-        from .rollout import refuse_render_mode
 
-        if vector:  # (the single form refuses it itself)
-            refuse_render_mode(kwargs.pop("render_mode", None))
         given = kwargs["task"] = task if kwargs.get("task") is None else kwargs["task"]
         if get_task(given) is not get_task(task):
             raise ValueError(f"{env_id} is the {task} task; task={given!r} cannot change it: that task is "

@@ -59,6 +59,7 @@ class GridWorldDynamics:
     def __init__(self, params: GridWorldParams = DEFAULT_PARAMS):
         self.params = params
         self.single_observation_space, self.single_action_space = _spaces(params)
+        self._reach_of, self._reach = None, None  # the ArrayStarts sampler whose PointReach is kept, and it
 
     def validate_actions(self, actions, num):
         return core.validate_actions(actions, num)
@@ -79,7 +80,7 @@ class GridWorldDynamics:
 
     def edge_of_reach(self, next_states, k, starts):
         if isinstance(starts, ArrayStarts):  # a finite start set (e.g. a dataset's states): the union of its boxes
-            if getattr(self, "_reach_of", None) is not starts:  # built once per sampler (sorting its states)
+            if self._reach_of is not starts:  # built once per sampler (it sorts the sampler's states)
                 self._reach_of, self._reach = starts, PointReach(starts.states, self.params.max_step)
             return self._reach.edge_of_reach(next_states, k)
         if not isinstance(starts, BoxStarts):

@@ -6,7 +6,7 @@ import os
 from pathlib import Path
 
 from ..mujoco.tasks import TaskSpec, get_task, task_from_dataset_id
-from ..rollout import ArrayStarts, SingleRolloutEnv, StartStates, TruncatedRolloutVectorEnv
+from ..rollout import ArrayStarts, SingleRolloutEnv, StartStates, TruncatedRolloutVectorEnv, refuse_render_mode
 from .datasets import load_transitions, transitions_checksum, transitions_content
 from .dynamics import LearnedModelDynamics
 from .model_file import check_dataset, load_model
@@ -26,7 +26,8 @@ def make_model_vector_env(num_envs: int = 1, task: str | TaskSpec | None = None,
                           model_path: str | os.PathLike | None = None, rollout_length: int = 5,
                           penalty: str | None = None, penalty_coef: float | None = None, dtype: str = "float32",
                           chunk_size: int = 4096, deterministic: bool = False,
-                          starts: StartStates | None = None) -> TruncatedRolloutVectorEnv:
+                          starts: StartStates | None = None, render_mode: str | None = None
+                          ) -> TruncatedRolloutVectorEnv:
     """## Description
     `num_envs` k-step rollouts in a learned dynamics ensemble, in lockstep (one batched forward of
     all members per step), starting from the observations of an offline dataset: the MOPO / MBPO /
@@ -69,6 +70,7 @@ def make_model_vector_env(num_envs: int = 1, task: str | TaskSpec | None = None,
     observations, e.g. `ArrayStarts(obs)`, instead of the dataset's). A model is refused with a
     dataset other than the one (id and checksum) it was trained on.
     """
+    refuse_render_mode(render_mode)
     if model_path is None:
         if dataset_id is None:
             raise ValueError("a model env needs dataset_id (to use its shipped model) or model_path")

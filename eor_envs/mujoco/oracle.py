@@ -37,6 +37,7 @@ from ..rollout import (
     TruncatedRolloutVectorEnv,
     check_count,
     real_array,
+    refuse_render_mode,
     require_finite,
 )
 from .starts import V5ResetStarts, dataset_start_states
@@ -239,7 +240,8 @@ def _starts_for(task: TaskSpec, dataset_id: str | None, starts: StartStates | No
 
 def make_oracle_vector_env(num_envs: int = 1, task: TaskSpec | str = "hopper", dataset_id: str | None = None,
                            rollout_length: int = 5, num_threads: int | None = None,
-                           starts: StartStates | None = None) -> OracleRolloutVectorEnv:
+                           starts: StartStates | None = None, render_mode: str | None = None
+                           ) -> OracleRolloutVectorEnv:
     """Vector entry point of `eor/{Hopper,HalfCheetah,Walker2d}Oracle-v0`.
 
     ## Description
@@ -270,6 +272,7 @@ def make_oracle_vector_env(num_envs: int = 1, task: TaskSpec | str = "hopper", d
     `num_envs`, `task` ("hopper", "halfcheetah", "walker2d" or a v5 id), `dataset_id`,
     `rollout_length` (k, default 5), `num_threads` (default: the usable cores), `starts` (a sampler).
     """
+    refuse_render_mode(render_mode)
     spec = get_task(task)
     dynamics = MujocoOracleDynamics(spec, num_threads)
     return OracleRolloutVectorEnv(dynamics, _starts_for(spec, dataset_id, starts, dynamics), num_envs,
