@@ -56,9 +56,17 @@ def offline_submission_checks(archive: str | Path = OFFLINE_ARCHIVE, submissions
     return compared, problems
 
 
-# what a reference grid-world submission's name leaves unsaid is the study's default (agents/gridworld_study.py)
-UNSTATED = {"hidden": 64, "buffer_retain_epochs": 5, "alpha": None, "soft_patch": False, "target_entropy": None,
-            "bf16": False, "patch_every": 0}
+# what a reference grid-world submission's name leaves unsaid is the run spec's default (width 64, 5 epochs
+# retained, auto alpha, ...): these fields of GridRunSpec, with its defaults
+UNSTATED = ("hidden", "buffer_retain_epochs", "alpha", "soft_patch", "target_entropy", "bf16", "patch_every")
+
+
+def _unstated_defaults() -> dict:
+    from dataclasses import fields
+
+    from .gridworld import GridRunSpec
+
+    return {f.name: f.default for f in fields(GridRunSpec) if f.name in UNSTATED}
 
 
 def _stated(algorithm: str) -> dict:
@@ -91,7 +99,7 @@ def _reproduces(run_dir: Path, sub: dict, seed: int) -> tuple[bool, float]:
 def _disagreement(spec: dict, sub: dict, seed: int) -> str | None:
     """What of `sub`'s agent, seed, budget and stated settings the run's spec contradicts (None: nothing)."""
     budget, agent = sub["training_budget"], GRID_AGENTS.get(_agent(sub["algorithm"]))
-    wanted = {"agent": agent, "seed": seed, **UNSTATED, **_stated(sub["algorithm"])}
+    wanted = {"agent": agent, "seed": seed, **_unstated_defaults(), **_stated(sub["algorithm"])}
     for key, value in wanted.items():
         if spec.get(key) != value:
             return f"its {key} is {spec.get(key)!r}, not {value!r}"
