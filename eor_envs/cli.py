@@ -75,6 +75,13 @@ def _message(err: BaseException) -> str:
     return f"{type(err).__name__}: {err}" if isinstance(err, OSError | RuntimeError | EOFError) else str(err)
 
 
+def command_name(args: argparse.Namespace) -> str:
+    """'eor model eval', 'eor leaderboard build', 'eor evaluate': the command as typed, for its error lines
+    (commands with actions name their subparser's dest `action`)."""
+    action = getattr(args, "action", None)
+    return f"eor {args.command}{f' {action}' if isinstance(action, str) else ''}"
+
+
 def build_parser(argv: list[str]) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="eor", description="The edge-of-reach benchmark.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -112,18 +119,18 @@ def main(argv: list[str] | None = None) -> int:
         if os.environ.get("EOR_TRACEBACK"):
             raise
         resumes = " (started again, it resumes from its last checkpoint)" if args.command in RESUMABLE else ""
-        print(f"eor {args.command}: interrupted{resumes}", file=sys.stderr)
+        print(f"{command_name(args)}: interrupted{resumes}", file=sys.stderr)
         return 130  # 128 + SIGINT, the shell's code
     except SystemExit as stop:
         if not isinstance(stop.code, str):  # sys.exit(n), a worker's signal exit: as they are
             raise
         # a command's own refusal, `raise SystemExit("...")`: the same form and exit code as argparse's
-        print(f"eor {args.command}: error: {stop.code.removeprefix('error: ')}", file=sys.stderr)
+        print(f"{command_name(args)}: error: {stop.code.removeprefix('error: ')}", file=sys.stderr)
         return 2
     except USER_ERRORS as err:
         if os.environ.get("EOR_TRACEBACK"):
             raise
-        print(f"eor {args.command}: error: {_message(err)}\n(EOR_TRACEBACK=1 shows where it was raised)",
+        print(f"{command_name(args)}: error: {_message(err)}\n(EOR_TRACEBACK=1 shows where it was raised)",
               file=sys.stderr)
         return 2
     return code

@@ -105,14 +105,18 @@ def check_env_and_dataset(env_id: str | None, dataset_id: str | None) -> str:
         return eval_env_for_dataset(dataset_id)
     if not isinstance(env_id, str) or not env_id:
         raise ValueError(f"env_id must be a non-empty string, got {env_id!r}")
-    if env_id.startswith("eor/") and env_id != GRIDWORLD_ENV_ID:
+    from .mujoco.tasks import TASKS
+
+    real = (GRIDWORLD_ENV_ID, *(t.gym_id for t in TASKS.values()))
+    if env_id not in real:
         import gymnasium as gym
 
-        if env_id not in gym.registry:
-            raise ValueError(f"unknown env id {env_id!r}; evaluation runs on {GRIDWORLD_ENV_ID} or the MuJoCo "
-                             "-v5 envs (Hopper-v5, HalfCheetah-v5, Walker2d-v5)")
-        raise ValueError(f"{env_id!r} is a training env (k-step rollouts or a learned model); evaluation "
-                         f"always runs on the real env: {GRIDWORLD_ENV_ID} or the MuJoCo -v5 envs")
+        if env_id.startswith("eor/") and env_id in gym.registry:
+            raise ValueError(f"{env_id!r} is a training env (k-step rollouts or a learned model); evaluation "
+                             f"always runs on the real env: one of {', '.join(real)}")
+        known = "" if env_id in gym.registry else "unknown env id "
+        raise ValueError(f"{known}{env_id!r}: eor evaluates on its suite's real envs only, one of "
+                         f"{', '.join(real)} (scores on other envs could not be normalized or compared)")
     if dataset_id is not None and eval_env_for_dataset(dataset_id) != env_id:
         raise ValueError(f"dataset {dataset_id!r} is evaluated on {eval_env_for_dataset(dataset_id)!r}, "
                          f"not {env_id!r}")
@@ -315,14 +319,17 @@ def _run(args) -> int:
     if os.getcwd() not in sys.path:
         sys.path.insert(0, os.getcwd())  # so that --policy mymodule:attr finds the user's own files
     policy = args.policy[0] if len(args.policy) == 1 else args.policy
-    try:
-        if args.json != "-":
-            check_output_path(args.json, "--json")  # refused before the evaluation, not after it
-        result = evaluate(policy, args.env_id, args.dataset_id, args.episodes, args.seeds,
-                          args.num_envs, progress=not args.no_progress)
-    except ValueError as err:
-        print(f"eor evaluate: error: {err}", file=sys.stderr)
-        return 2
+    # errors (bad input, a policy that raises) go to eor_envs.cli.main: one line, or EOR_TRACEBACK=1's traceback
+    if args.json != "-":
+        check_output_path(args.json, "--json")  # refused before the evaluation, not after it
+    result = evaluate(policy, args.env_id, args.dataset_id, args.episodes, args.seeds,
+                      args.num_envs, progress=not args.no_progress)
+    from .leaderboard.schema import MAX_SEEDS, MAX_TOTAL_EPISODES  # the schema imports this module: not above
+
+    if len(result.seeds) > MAX_SEEDS or len(result.seeds) * result.episodes > MAX_TOTAL_EPISODES:
+        print(f"note: {len(result.seeds)} seeds x {result.episodes} episodes is more than a leaderboard submission "
+              f"holds ({MAX_SEEDS} seeds, {MAX_TOTAL_EPISODES:,} episodes in all): `eor submit` will refuse "
+              "this result", file=sys.stderr)
     if args.json == "-":
         print(json.dumps(result.to_dict(), indent=2, allow_nan=False))
     else:

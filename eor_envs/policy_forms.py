@@ -28,6 +28,11 @@ class PolicyError(ValueError):
     the exception and the line of the user's code that raised it; `__cause__` is the exception itself."""
 
 
+class ObservationMismatch(ValueError):
+    """An eor checkpoint's policy was given observations of another size: eor's own check, reported as it is
+    (not as an error the user's code raised)."""
+
+
 def _raised(err: BaseException) -> str:
     """'KeyError: 'scale' (my_agent.py, line 7, in act)': the exception and the innermost frame of the user's code,
     not of an installed library's (torch's F.linear raising on a bad input names the user's forward, not torch)."""
@@ -94,7 +99,7 @@ def load_agent_checkpoint(path: str | os.PathLike) -> Policy:
 
     def policy(obs):
         if np.ndim(obs) != 2 or np.shape(obs)[1] != obs_dim:  # else torch's "mat1 and mat2 shapes cannot be..."
-            raise ValueError(f"{path} is a policy for observations of size {obs_dim}"
+            raise ObservationMismatch(f"{path} is a policy for observations of size {obs_dim}"
                              f"{f' (it was trained on {trained_on})' if trained_on else ''}; this env's observations "
                              f"have shape {np.shape(obs)[1:]}")
         return sac.act(obs, deterministic=True)
@@ -107,13 +112,18 @@ def as_policy(policy) -> Policy:
 
     Forms, tried in this order: a "module:attr" string (resolved, then treated as below) or a path to
     an eor checkpoint file; an object with `act(obs)` (eor agents); an object with a Stable-Baselines3
-    style `predict(obs, deterministic=True) -> (actions, state)`; a plain callable.
+    style `predict(obs, deterministic=True) -> (actions, state)`, a torch module included (SB3's own
+    `model.policy` is one: its `forward` samples, its `predict` is the documented deterministic form); any
+    other torch module, called on a tensor; a plain callable. A class is refused: its instance is the policy.
     """
     if isinstance(policy, (str, os.PathLike)):
         text = os.fspath(policy)
         if os.path.isfile(text):
             return load_agent_checkpoint(text)
         return as_policy(resolve_attr(text))
+    if isinstance(policy, type):  # `--policy my_agent:Actor`: calling the class would build an Actor, not act
+        raise ValueError(f"{policy.__qualname__} is a class, not a policy: give an instance (in your module, e.g. "
+                         f"`policy = {policy.__qualname__}(...)`, then 'module:policy')")
     if _is_torch_module(policy):
         return _module_policy(policy)
     if callable(getattr(policy, "act", None)):
@@ -128,7 +138,8 @@ def as_policy(policy) -> Policy:
 
 def _is_torch_module(obj) -> bool:
     torch = sys.modules.get("torch")  # a torch module exists only if torch was imported: never import it here
-    return torch is not None and isinstance(obj, torch.nn.Module) and not callable(getattr(obj, "act", None))
+    return (torch is not None and isinstance(obj, torch.nn.Module)
+            and not any(callable(getattr(obj, name, None)) for name in ("act", "predict")))
 
 
 def _module_policy(net) -> Policy:
@@ -169,14 +180,21 @@ def checked_actions(policy: Policy, obs: np.ndarray, act_dim: int) -> np.ndarray
     or PolicyError naming what it raised (an error in the user's code is theirs to read, not eor's)."""
     try:
         a = policy(obs)
+    except ObservationMismatch:
+        raise
     except Exception as err:
         raise PolicyError(f"the policy raised {_raised(err)} when called with observations of shape {obs.shape} "
                           f"({obs.dtype})") from err
     if hasattr(a, "detach"):  # a torch tensor returned by a plain callable
         a = a.detach().cpu().numpy()
+    if a is None:  # np.asarray(None, float64) is a NaN scalar: "shape ()" would hide a missing `return`
+        raise ValueError(f"policy returned None, not an array of actions [n, {act_dim}] (a missing `return`?)")
     try:
-        a = np.asarray(a, dtype=np.float64)
-    except (TypeError, ValueError) as err:  # a dict, None, strings, ragged lists
+        raw = np.asarray(a)
+        if raw.dtype.kind in "bcSUMmV":  # True as 1.0, a complex's dropped imaginary part, "0.5": not actions
+            raise TypeError(f"its dtype is {raw.dtype}; actions are real numbers")
+        a = raw.astype(np.float64, copy=False)
+    except (TypeError, ValueError) as err:  # a dict, strings, ragged lists, bools, complex numbers
         raise ValueError(f"policy returned {type(a).__name__}, not an array of actions [n, {act_dim}] ({err})") from err
     if a.shape != (len(obs), act_dim):
         raise ValueError(f"policy returned actions of shape {a.shape} for observations of shape {obs.shape}; "

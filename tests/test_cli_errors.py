@@ -60,7 +60,7 @@ def test_a_user_error_deep_in_a_command_is_reported_without_a_traceback(tmp_path
     assert "junk.pt is not an eor learned-model file" in err and "Traceback" not in err
     assert main(["datasets", "info", "eor/nope-v0"]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("eor datasets: error: unknown eor dataset id 'eor/nope-v0'") and "EOR_TRACEBACK=1" in err
+    assert err.startswith("eor datasets info: error: unknown eor dataset id 'eor/nope-v0'") and "EOR_TRACEBACK=1" in err
     monkeypatch.setenv("EOR_TRACEBACK", "1")  # the traceback, for whoever debugs it
     with pytest.raises(ValueError, match="unknown eor dataset id"):
         main(["datasets", "info", "eor/nope-v0"])

@@ -154,7 +154,7 @@ def add_parser(subparsers, command: str) -> None:
     p = subparsers.add_parser(command, help="build, verify and inspect eor's Minari datasets",
                               description="eor's offline datasets (Minari format). Root: $MINARI_DATASETS_PATH, "
                                           "else <project>/datasets.")
-    sub = p.add_subparsers(dest="datasets_command", metavar="ACTION")
+    sub = p.add_subparsers(dest="action", metavar="ACTION")
     sub.add_parser("list", help="every dataset id, whether it is built, and its statistics (the local "
                                "build's, else the manifest's)").set_defaults(func=cmd_list)
     b = sub.add_parser("build", help="build datasets from their shipped recipes (default: all)")

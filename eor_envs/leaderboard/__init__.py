@@ -15,9 +15,13 @@ import datetime as dt
 import sys
 from pathlib import Path
 
-from ..atomic import atomic_write_json, atomic_write_text
+from ..atomic import atomic_write_json, atomic_write_text, check_output_path
+from ..evaluation import eval_env_for_dataset
 from .render import build_markdown, load_paper_reference, seed_scores
 from .schema import (
+    MAX_FILE_BYTES,
+    MAX_SEEDS,
+    MAX_TOTAL_EPISODES,
     SCHEMA_VERSION,
     TRACKS,
     SubmissionError,
@@ -73,6 +77,14 @@ def make_submission(results: list[dict], algorithm: str, track: str, code_versio
     if dataset_id is not None and first["dataset_id"] not in (None, dataset_id):
         raise SubmissionError("dataset_id", f"the results were evaluated for {first['dataset_id']!r}, "
                               f"not {dataset_id!r}")
+    if dataset_id is not None and first["dataset_id"] is None:  # blame the dataset given, not the results' env
+        try:
+            expected = eval_env_for_dataset(dataset_id)
+        except ValueError as err:
+            raise SubmissionError("dataset_id", str(err)) from err
+        if expected != first["env_id"]:
+            raise SubmissionError("dataset_id", f"{dataset_id!r} is evaluated on {expected!r}, but the results are "
+                                  f"on {first['env_id']!r}")
     sub = {
         "schema_version": SCHEMA_VERSION, "algorithm": algorithm, "code_version": code_version, "track": track,
         "dataset_id": first["dataset_id"] if dataset_id is None else dataset_id, "eval_env_id": first["env_id"],
@@ -91,7 +103,8 @@ def make_submission(results: list[dict], algorithm: str, track: str, code_versio
 
 def build(submissions_dir=SUBMISSIONS_DIR, paper_reference=PAPER_REFERENCE) -> str:
     """leaderboard.md's text for the submissions in `submissions_dir`."""
-    return build_markdown(load_submissions(submissions_dir), load_paper_reference(paper_reference))
+    return build_markdown(load_submissions(submissions_dir), load_paper_reference(paper_reference),
+                          source=submissions_dir)
 
 
 # ----------------------------------------------------------------------------- CLI
@@ -133,36 +146,53 @@ def add_parser(subparsers, command: str) -> None:
         raise ValueError(f"eor_envs.leaderboard has no command {command!r}")
 
 
-def _error(command: str, err: Exception) -> int:
-    print(f"eor {command}: error: {err}", file=sys.stderr)
-    return 2
+def _refuse(message: str):
+    """A command's own refusal: `eor_envs.cli.main` prints it as `eor <command> [<action>]: error: ...`, exit 2.
+    Exceptions raised below (a file that does not parse, a result that breaks the schema) go there too, so that
+    EOR_TRACEBACK=1 shows where they were raised."""
+    raise SystemExit(message)
+
+
+def _read_results(paths) -> list[dict]:
+    """The `eor evaluate --json` files given to `eor submit`, each parsed as plain JSON and told apart from what
+    a user may pass by mistake (a submission, an oversized evaluation)."""
+    results = []
+    for p in map(Path, paths):
+        size = p.stat().st_size if p.is_file() else 0
+        if size > MAX_FILE_BYTES:  # parse_submission would refuse it as a '<file>' over the limit
+            _refuse(f"{p} is {size:,} bytes, more than a submission may be ({MAX_FILE_BYTES:,}): a submission holds "
+                    f"at most {MAX_SEEDS} seeds and {MAX_TOTAL_EPISODES:,} episodes in all; evaluate fewer")
+        result = parse_submission(p.read_bytes(), str(p))
+        if "schema_version" in result and "algorithm" in result:
+            _refuse(f"{p} is a leaderboard submission, not an `eor evaluate --json` result: give the evaluation "
+                    "outputs the submission is made from")
+        results.append(result)
+    return results
 
 
 def _submit(args) -> int:
-    try:
-        results = [parse_submission(Path(p).read_bytes(), str(p)) for p in args.results]
-        sub = make_submission(results, args.algorithm, args.track, args.code_version, args.gradient_steps,
-                              args.rollouts_collected, args.dynamics, args.hardware, args.date, args.dataset_id)
-    except (OSError, ValueError) as err:
-        return _error("submit", err)
+    results = _read_results(args.results)
+    sub = make_submission(results, args.algorithm, args.track, args.code_version, args.gradient_steps,
+                          args.rollouts_collected, args.dynamics, args.hardware, args.date, args.dataset_id)
     if not Path(args.submissions_dir).is_dir():  # never a stray leaderboard/ wherever the command happened to run
-        return _error("submit", f"no submissions directory {args.submissions_dir} under {Path.cwd()}: run from the "
-                                "root of your eor checkout (where leaderboard/submissions/ is) or pass "
-                                "--submissions-dir DIR (an existing directory)")
+        where = "" if Path(args.submissions_dir).is_absolute() else f" under {Path.cwd()}"
+        _refuse(f"no submissions directory {args.submissions_dir}{where}: run from the root of your eor checkout "
+                "(where leaderboard/submissions/ is) or pass --submissions-dir DIR (an existing directory)")
     path = Path(args.submissions_dir) / file_name(sub)
     if path.exists():
         theirs = _algorithm_of(path)
         if theirs is not None and theirs != sub["algorithm"]:  # two names, one file: --replace would drop the other
-            return _error("submit", f"{path} holds the submission of {theirs!r}, whose name gives the same file as "
-                                    f"{sub['algorithm']!r}; name yours so that it differs in more than case and "
-                                    "punctuation (or use that spelling to replace it)")
+            _refuse(f"{path} holds the submission of {theirs!r}, whose name gives the same file as "
+                    f"{sub['algorithm']!r}; name yours so that it differs in more than case and punctuation (or use "
+                    "that spelling to replace it)")
         if not args.replace:
-            return _error("submit", f"{path} exists (one submission per track, dataset and algorithm); "
-                                    "pass --replace to overwrite it")
+            _refuse(f"{path} exists (one submission per track, dataset and algorithm); pass --replace to overwrite it")
     if conflict := _spelling_conflict(path, sub):
-        return _error("submit", f"{conflict}; use that spelling with --algorithm")
+        _refuse(f"{conflict}; use that spelling with --algorithm")
     atomic_write_json(path, sub, allow_nan=False)
-    print(f"wrote {path}; now run `eor leaderboard build`")
+    build = "eor leaderboard build" + ("" if Path(args.submissions_dir) == SUBMISSIONS_DIR
+                                       else f" --submissions-dir {args.submissions_dir}")
+    print(f"wrote {path}; now run `{build}`")
     return 0
 
 
@@ -193,13 +223,12 @@ def _spelling_conflict(path: Path, sub: dict) -> str | None:
 def _build(args) -> int:
     for flag, path in (("--submissions-dir", args.submissions_dir), ("--paper-reference", args.paper_reference)):
         if not Path(path).exists():
-            return _error("leaderboard build", f"no {path} under {Path.cwd()}: run from the root of your eor "
-                                               f"checkout (where leaderboard/ is) or pass {flag}")
-    try:
-        subs = load_submissions(args.submissions_dir)
-        text = build_markdown(subs, load_paper_reference(args.paper_reference))
-    except (OSError, ValueError) as err:
-        return _error("leaderboard build", err)
+            where = "" if Path(path).is_absolute() else f" under {Path.cwd()}"
+            _refuse(f"no {path}{where}: run from the root of your eor checkout (where leaderboard/ is) or pass {flag}")
+    if not args.check:
+        check_output_path(args.output, "--output")  # refused before the build, not at its rename
+    subs = load_submissions(args.submissions_dir)
+    text = build_markdown(subs, load_paper_reference(args.paper_reference), source=args.submissions_dir)
     for sub in subs:  # the build cannot fail on a missing dataset, but it says what it could not check
         if trusted_reference(sub["eval_env_id"], sub["dataset_id"], strict=False) is None:
             print(f"warning: reference scores of {file_name(sub)} not checked here (no {sub['dataset_id']} "
@@ -218,17 +247,23 @@ def _build(args) -> int:
 
 def _validate(args) -> int:
     if not args.files and not Path(args.submissions_dir).is_dir():
-        print(f"eor leaderboard validate: error: no submissions directory {args.submissions_dir}", file=sys.stderr)
-        return 2
+        _refuse(f"no submissions directory {args.submissions_dir}")
     # the same rules as `build` (regular files named after their content), with reference scores checked
     files = args.files or submission_paths(Path(args.submissions_dir))
     if not files:
         print(f"no submission files in {args.submissions_dir}: nothing to validate")
     bad, valid = 0, []
+    inside = Path(args.submissions_dir).resolve()
     for path in files:
+        # a file in the submissions directory is an entry, named after its content or the build fails; a draft
+        # elsewhere is checked for its content, and told the name it will need there
+        entry = Path(path).absolute().parent.resolve() == inside
         try:
-            valid.append((Path(path), load_submission_file(Path(path), strict_reference=True)))
-            print(f"ok   {path}")
+            sub = load_submission_file(Path(path), strict_reference=True, require_name=entry)
+            valid.append((Path(path), sub))
+            named = "" if entry or Path(path).name == file_name(sub) else (
+                f" (its content is valid; in {args.submissions_dir} it must be named {file_name(sub)})")
+            print(f"ok   {path}{named}")
         except (OSError, ValueError) as err:
             bad += 1
             print(f"FAIL {str(err) if str(err).startswith(str(path)) else f'{path}: {err}'}", file=sys.stderr)

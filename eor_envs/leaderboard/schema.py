@@ -39,6 +39,7 @@ TRACKS = {  # track -> (title, dynamics allowed)
 }
 MAX_FILE_BYTES = 8_000_000
 MAX_SEEDS = 100
+MAX_TOTAL_EPISODES = 100_000  # seeds x episodes: two lists of ~24-byte numbers each keep a file under 8 MB
 SCORE_TOLERANCE = 1e-6  # recomputed normalized scores must agree to this (absolute) precision
 TEXT = re.compile(r"[A-Za-z0-9 .,:;_+=/()@#~-]{1,200}")  # nothing that can break a markdown table
 ALGORITHM = re.compile(r"[A-Za-z0-9][A-Za-z0-9 ._+=,()\[\]-]{0,63}")
@@ -178,7 +179,9 @@ def _date(obj: dict, today: dt.date | None) -> None:
         raise SubmissionError("date", f"must be a date YYYY-MM-DD, got {date!r}")
     today = today or dt.datetime.now(dt.timezone.utc).date()
     if not dt.date(2020, 1, 1) <= day <= today + dt.timedelta(days=1):
-        raise SubmissionError("date", f"must lie between 2020-01-01 and today, got {date}")
+        # today in UTC, plus a day: a submitter east of Greenwich may already date it tomorrow in UTC terms
+        raise SubmissionError("date", f"must lie between 2020-01-01 and today (UTC, +1 day for time zones), "
+                                      f"got {date}")
 
 
 def _where(obj: dict) -> tuple[str, str | None, str]:
@@ -188,6 +191,9 @@ def _where(obj: dict) -> tuple[str, str | None, str]:
         raise SubmissionError("track", f"must be one of {sorted(TRACKS)}, got {track!r}")
     dataset = obj["dataset_id"]
     if dataset is None:
+        if track != "gridworld" and obj["eval_env_id"] == GRIDWORLD_ENV_ID:
+            raise SubmissionError("track", f"results on {GRIDWORLD_ENV_ID} belong to the 'gridworld' track, "
+                                           f"not {track!r}")
         if track != "gridworld":
             raise SubmissionError("dataset_id", "may be null (rollouts from mu0) only on the gridworld track")
     else:
@@ -204,6 +210,12 @@ def _where(obj: dict) -> tuple[str, str | None, str]:
     if (track == "gridworld") != (env_id == GRIDWORLD_ENV_ID):
         raise SubmissionError("track", f"track {track!r} does not hold results on {env_id!r}")
     return track, dataset, env_id
+
+
+def _total_episodes(n_seeds: int, episodes: int) -> None:
+    if n_seeds * episodes > MAX_TOTAL_EPISODES:
+        raise SubmissionError("episodes", f"{n_seeds} seeds x {episodes} episodes = {n_seeds * episodes:,} "
+                                          f"episodes; a submission holds at most {MAX_TOTAL_EPISODES:,} in all")
 
 
 def _seeds(obj: dict) -> list:
@@ -301,6 +313,7 @@ def submission_problems(obj: dict, strict_reference: bool = True, today: dt.date
     attempt(lambda o: _int(o["num_envs"], "num_envs", 1, episodes), needs=("num_envs",), after=(episodes,))
     seeds = attempt(_seeds, needs=("seeds",))
     n_seeds = None if seeds is None else len(seeds)
+    attempt(lambda o: _total_episodes(n_seeds, episodes), needs=(), after=(n_seeds, episodes))
     returns = attempt(_returns, env_id, n_seeds, episodes, needs=("returns",), after=(env_id, n_seeds, episodes))
     ref = attempt(_reference, env_id, dataset, strict_reference, needs=("reference_scores",), after=(env_id,))
     attempt(_normalized, n_seeds, episodes, returns, ref, needs=("normalized_scores",), after=(n_seeds, episodes))
@@ -366,13 +379,20 @@ def submission_paths(directory: Path) -> list[Path]:
             if not name.startswith(".") and name != "README.md"]
 
 
-def load_submission_file(path: Path, strict_reference: bool) -> dict:
-    """One submission file, checked as a leaderboard entry: a regular file named after its content."""
+def load_submission_file(path: Path, strict_reference: bool, require_name: bool = True) -> dict:
+    """One submission file, checked as a leaderboard entry: a regular file named after its content.
+    `require_name=False` checks a draft's content alone (`eor leaderboard validate` on a file outside the
+    submissions directory, whose name the build never sees)."""
     path = Path(path)
     if not path.exists() and not path.is_symlink():
         raise ValueError(f"{path}: no such file")
     if path.is_symlink() or not path.is_file():
         raise ValueError(f"{path}: submissions must be regular files (no links or folders)")
+    if not require_name:
+        try:
+            return validate_submission(parse_submission(path.read_bytes(), str(path)), strict_reference)
+        except ValueError as err:
+            raise ValueError(f"{path}: {err}") from err
     rule = "file name must match <track>__<dataset>__<algorithm>.json in [a-z0-9-]"
     if not path.name.endswith(".json"):
         raise ValueError(f"{path}: {rule}")

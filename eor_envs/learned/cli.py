@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 
 from ..atomic import check_output_path
 
@@ -23,7 +22,7 @@ def add_parser(subparsers, command: str) -> None:
 
     p = subparsers.add_parser(command, help="learned dynamics models: train, eval",
                               description="Train a dynamics ensemble on a dataset, or evaluate one against the oracle.")
-    sub = p.add_subparsers(dest="model_command", metavar="ACTION", required=True)
+    sub = p.add_subparsers(dest="action", metavar="ACTION", required=True)
 
     t = sub.add_parser("train", help="train an ensemble on a dataset (resumable)")
     what = t.add_mutually_exclusive_group(required=True)
@@ -43,7 +42,7 @@ def add_parser(subparsers, command: str) -> None:
     t.add_argument("--threads", type=count(), default=1, help="torch threads (default 1)")
     t.add_argument("--half", action="store_true", help="store the weights as float16 (half the file size)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
-    t.set_defaults(func=_reporting_errors(_train))
+    t.set_defaults(func=_train)
 
     e = sub.add_parser("eval", help="per-horizon error and per-step reward vs the oracle (table 3)")
     e.add_argument("--dataset", help="dataset id (default: the one the model was trained on)")
@@ -57,18 +56,7 @@ def add_parser(subparsers, command: str) -> None:
     e.add_argument("--deterministic", action="store_true", help="use the elites' mean prediction")
     e.add_argument("--seed", type=seed(), default=0)
     e.add_argument("--json", help="also write the report as JSON to this file")
-    e.set_defaults(func=_reporting_errors(_eval))
-
-
-def _reporting_errors(func):
-    """Bad input (unknown dataset, missing model, a model of another dataset) -> a message, exit code 2."""
-    def run(args: argparse.Namespace) -> int:
-        try:
-            return func(args)
-        except (ValueError, FileNotFoundError) as err:
-            print(f"eor model {args.model_command}: error: {err}", file=sys.stderr)
-            return 2
-    return run
+    e.set_defaults(func=_eval)
 
 
 def _train(args: argparse.Namespace) -> int:

@@ -125,8 +125,9 @@ def test_eor_agent_checkpoint(tmp_path):
     hopper = sac_mod.SAC(sac_mod.SACConfig(obs_dim=11, act_dim=3, hidden=16, layers=2), seed=3)
     other = save_checkpoint(tmp_path / "policy.pt", hopper.policy_file(gym_id="Hopper-v5", epoch=1))
     with pytest.raises(ValueError, match=r"policy.pt is a policy for observations of size 11 \(it was trained on "
-                                         r"Hopper-v5\); this env's observations have shape \(2,\)"):
+                                         r"Hopper-v5\); this env's observations have shape \(2,\)") as info:
         evaluate(other, GRID, episodes=2)
+    assert "the policy raised" not in str(info.value)  # eor's own check, not an error of the user's code
 
 
 @pytest.mark.parametrize("dtype", ["float32", "float64"])
@@ -138,6 +139,52 @@ def test_a_torch_module_is_a_policy(dtype):
     net = net.to(getattr(torch, dtype))
     by_hand = lambda obs: net(torch.as_tensor(obs, dtype=getattr(torch, dtype))).detach().numpy()  # noqa: E731
     np.testing.assert_array_equal(evaluate(net, GRID, episodes=4).returns, evaluate(by_hand, GRID, episodes=4).returns)
+
+
+def test_a_torch_module_with_predict_is_called_through_predict():
+    """SB3's `model.policy` is a module whose forward samples (and returns a tuple in the actor-critic ones):
+    its documented deterministic form, `predict(obs, deterministic=True)`, is what evaluation calls."""
+    torch = pytest.importorskip("torch")
+
+    class SB3LikePolicy(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.net = torch.nn.Linear(2, 2)
+
+        def forward(self, obs):  # SB3's ActorCriticPolicy.forward: (actions, values, log_prob), sampled
+            return self.net(obs) + torch.randn(obs.shape), None, None
+
+        def predict(self, obs, deterministic=False):
+            assert deterministic
+            return optimal_policy(obs), None
+
+    np.testing.assert_array_equal(evaluate(SB3LikePolicy(), GRID, episodes=4).returns,
+                                  evaluate(optimal_policy, GRID, episodes=4).returns)
+
+
+def test_the_cli_shows_the_traceback_with_eor_traceback(tmp_path, monkeypatch, capsys):
+    from eor_envs.cli import main
+
+    (tmp_path / "my_raise.py").write_text("def policy(obs):\n    raise KeyError('scale')\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    argv = ["evaluate", "--policy", "my_raise:policy", "--env", GRID, "--episodes", "2", "--no-progress"]
+    assert main(argv) == 2
+    assert "(EOR_TRACEBACK=1 shows where it was raised)" in capsys.readouterr().err
+    monkeypatch.setenv("EOR_TRACEBACK", "1")
+    with pytest.raises(ValueError, match="the policy raised KeyError") as info:
+        main(argv)
+    assert isinstance(info.value.__cause__, KeyError)
+
+
+def test_the_cli_notes_a_result_too_large_to_submit(tmp_path, capsys):
+    from eor_envs.cli import main
+
+    argv = ["evaluate", "--policy", "eor_envs.gridworld:optimal_policy", "--env", GRID, "--episodes", "2",
+            "--no-progress", "--seeds", *map(str, range(101))]
+    assert main(argv) == 0
+    assert ("note: 101 seeds x 2 episodes is more than a leaderboard submission holds (100 seeds, 100,000 "
+            "episodes in all)") in capsys.readouterr().err
+    assert main(argv[:-100]) == 0 and "note:" not in capsys.readouterr().err
 
 
 def test_an_error_in_the_users_policy_is_named_as_theirs(tmp_path, monkeypatch, capsys):
@@ -196,7 +243,9 @@ def test_a_file_that_is_no_checkpoint_is_named_so(tmp_path):
     ({"num_envs": True}, "num_envs must be"),
     ({"env_id": None, "dataset_id": "eor/gridworld/nope-v0"}, "unknown eor dataset id"),
     ({"env_id": "NoSuchEnv-v9"}, "unknown env id"),
-    ({"env_id": "CartPole-v1"}, "continuous"),
+    ({"env_id": "CartPole-v1"}, "eor evaluates on its suite's real envs only"),
+    ({"env_id": "Hopper-v4"}, r"'Hopper-v4': eor evaluates on its suite's real envs only, one of eor/GridWorld-v0, "
+                              r"Hopper-v5, HalfCheetah-v5, Walker2d-v5"),
 ])
 def test_bad_arguments_are_refused(kwargs, message):
     args = {"env_id": GRID, "episodes": 10, "seeds": [0], **kwargs}
@@ -209,7 +258,11 @@ def test_bad_arguments_are_refused(kwargs, message):
     (lambda obs: np.zeros(2), "shape"),
     (lambda obs: np.full(obs.shape, np.nan), "non-finite"),
     (lambda obs: {"a": obs}, r"policy returned dict, not an array of actions \[n, 2\]"),
-    (lambda obs: None, "shape"),
+    (lambda obs: None, r"policy returned None, not an array of actions \[n, 2\] \(a missing `return`\?\)"),
+    (lambda obs: np.ones(obs.shape, bool), "its dtype is bool; actions are real numbers"),
+    (lambda obs: obs + 1j, "its dtype is complex128"),
+    (lambda obs: np.full(obs.shape, "0.5"), "its dtype is <U3"),
+    (np.ndarray, r"ndarray is a class, not a policy: give an instance"),
     (lambda obs: np.full(obs.shape, 1e300), "beyond the float32 range"),
     (42, "not a policy"),
     ("no_such_module_xyz:f", "cannot import"),

@@ -76,6 +76,8 @@ BAD = [
     ("an ISO week date", ("date",), "2024-W01-1", "date", "YYYY-MM-DD"),
     ("a date padded to 10 characters", ("date",), "20240101  ", "date", "YYYY-MM-DD"),
     ("a trailing space in the algorithm", ("algorithm",), "RAVL ", "algorithm", "spaces"),
+    ("more episodes in all than a submission holds", ("episodes",), 40_000, "episodes",
+     "3 seeds x 40000 episodes = 120,000 episodes; a submission holds at most 100,000 in all"),
 ]
 
 
