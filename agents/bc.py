@@ -21,6 +21,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import torch
 
+from .common.checkpoint import refuse_config_changes
 from .common.networks import TanhGaussianActor
 
 
@@ -86,6 +87,7 @@ class BC:
                 "num_updates": self.num_updates}
 
     def load_state_dict(self, state: dict) -> None:
+        refuse_config_changes("BC config", state["config"], self.config, ignore=("device",))
         state = copy.deepcopy(state)  # the optimizer keeps loaded tensors: never share them
         self.actor.load_state_dict(state["bc_actor"])
         self.opt.load_state_dict(state["opt"])

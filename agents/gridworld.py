@@ -160,18 +160,7 @@ def run_gridworld(spec: GridRunSpec, out_dir: str | Path, device: str = "cpu", r
     limit_threads(threads)
     seed_everything(spec.seed)
     run_dir = Path(out_dir) / spec.run_name
-    run_dir.mkdir(parents=True, exist_ok=True)
-    # A finished run's final files go before training (they are written again at the end, history.pt last, which
-    # marks the run finished): a run continued to more epochs, or started over, is never taken for finished.
-    remove_outputs(run_dir, "history.pt", "policy.pt", "critics.pt")
-    # device and threads are how the run was computed, not what it is (a run resumed with other ones continues):
-    # kept beside the spec, since thread counts can change RAVL's last bits. `device`/`threads` are the latest
-    # start's; `computed_with` lists every (device, threads, code, cpu) the run's epochs were computed with.
-    earlier = _computed_with(run_dir / "spec.json") if resume and (run_dir / "checkpoint.pt").is_file() else []
-    computed_with = with_start(earlier, device, threads)  # with the code and the CPU (agents.common.provenance)
-    atomic_write_json(run_dir / "spec.json", {**asdict(spec), "label": spec.label, "env_id": spec.env_id,
-                                              "device": device, "threads": threads, "computed_with": computed_with},
-                      indent=1)
+    # Everything is built before anything is written: a spec the env or the agent refuses leaves no directory.
     env = make_env(spec)
     params = GridWorldParams(goal=spec.goal)
     agent = SAC(sac_config_for(spec, device), seed=spec.seed)
@@ -179,6 +168,22 @@ def run_gridworld(spec: GridRunSpec, out_dir: str | Path, device: str = "cpu", r
     trainer = MBPO(agent, env, spec.mbpo_config(), seed=spec.seed, patch_hook=hook, batch_size=spec.batch_size,
                    device=device)
     diag = GridWorldDiagnostics(params, spec.k, seed=spec.seed, every=spec.diag_every)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    # device and threads are how the run was computed, not what it is (a run resumed with other ones continues):
+    # kept beside the spec, since thread counts can change RAVL's last bits. `device`/`threads` are the latest
+    # start's; `computed_with` lists every (device, threads, code, cpu) the run's epochs were computed with.
+    earlier = _computed_with(run_dir / "spec.json") if resume and (run_dir / "checkpoint.pt").is_file() else []
+    computed_with = with_start(earlier, device, threads)  # with the code and the CPU (agents.common.provenance)
+
+    def on_start(_trainer):
+        # Only once the checkpoint has loaded (a damaged one stops the run before this): a finished run's final
+        # files go (written again at the end, history.pt last, which marks the run finished), so a run continued
+        # to more epochs, or started over, is never taken for finished; then this start's spec.json.
+        remove_outputs(run_dir, "history.pt", "policy.pt", "critics.pt")
+        atomic_write_json(run_dir / "spec.json", {**asdict(spec), "label": spec.label, "env_id": spec.env_id,
+                                                  "device": device, "threads": threads,
+                                                  "computed_with": computed_with}, indent=1)
+
     t0, c0 = time.time(), time.process_time()
 
     def on_epoch(tr, row):
@@ -195,7 +200,7 @@ def run_gridworld(spec: GridRunSpec, out_dir: str | Path, device: str = "cpu", r
     # The diagnostics' history and RNG are checkpointed with the run, so a resumed run is identical.
     extra: dict = {}
     state_holder = _DiagState(diag, extra)
-    trainer.run(run_dir, on_epoch=state_holder.wrap(on_epoch), resume=resume, extra_state=extra)
+    trainer.run(run_dir, on_epoch=state_holder.wrap(on_epoch), resume=resume, extra_state=extra, on_start=on_start)
     state_holder.sync()
     save_checkpoint(run_dir / "policy.pt", agent.policy_file(gym_id=spec.env_id, epoch=trainer.epoch,
                                                              run=spec.run_name))

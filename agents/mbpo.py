@@ -25,9 +25,13 @@ from typing import Protocol
 
 import numpy as np
 import torch
+from gymnasium.spaces import Box
+from gymnasium.vector import AutoresetMode
+
+from eor_envs.rollout import check_count, check_number
 
 from .common.buffer import EpochReplayBuffer, ReplayBuffer
-from .common.checkpoint import load_checkpoint, remove_outputs, save_checkpoint
+from .common.checkpoint import load_checkpoint, refuse_config_changes, remove_outputs, save_checkpoint
 from .common.csvlog import CSVLogger, progress
 from .common.seeding import derive_seed
 
@@ -44,13 +48,11 @@ class MBPOConfig:
     trajectories_kept: int = 32  # rollouts of the last epoch kept whole for plots (figure 4)
 
     def __post_init__(self):
-        if self.epochs < 0 or self.num_rollouts < 1 or self.updates_per_epoch < 0 or self.buffer_retain_epochs < 1:
-            raise ValueError(f"invalid MBPOConfig: {self}")
-        if self.checkpoint_every < 1 or self.patch_every < 0:
-            raise ValueError(f"need checkpoint_every >= 1 and patch_every >= 0, got {self.checkpoint_every}, "
-                             f"{self.patch_every}")
-        if not 0.0 <= self.real_ratio <= 1.0:
-            raise ValueError(f"real_ratio must be in [0, 1], got {self.real_ratio}")
+        for name, minimum in (("epochs", 0), ("num_rollouts", 1), ("updates_per_epoch", 0),
+                              ("buffer_retain_epochs", 1), ("patch_every", 0), ("checkpoint_every", 1),
+                              ("trajectories_kept", 0)):
+            check_count(getattr(self, name), name, minimum)
+        check_number(self.real_ratio, "real_ratio", low=0, high=1)
 
 
 class ValuePatchHook(Protocol):
@@ -68,6 +70,32 @@ class Agent(Protocol):
     def load_state_dict(self, state: dict) -> None: ...
 
 
+MAX_ROLLOUT_STEPS = 10_000  # a rollout env truncates at its k; an env that never does would fill memory forever
+
+
+def _check_env(env, agent_config) -> tuple[int, int]:
+    """(obs_dim, act_dim) of a vector env fit for the loop: continuous (Box) actions in the agent's bounds and its
+    observation size, and autoreset off (an autoresetting env would put the next rollout's first observation
+    where the last one's final next state belongs)."""
+    space = env.single_action_space
+    if not isinstance(space, Box):
+        raise ValueError(f"the env's action space is {space}; the agents need continuous (Box) actions")
+    obs_dim, act_dim = int(np.prod(env.single_observation_space.shape)), int(np.prod(space.shape))
+    mode = getattr(env, "metadata", {}).get("autoreset_mode")
+    if mode is not None and mode != AutoresetMode.DISABLED:
+        raise ValueError(f"the env autoresets ({mode}); the loop needs a truncated-rollout env with autoreset "
+                         "disabled (gym.make_vec of an eor rollout env, or autoreset_mode=AutoresetMode.DISABLED)")
+    for name, have in (("obs_dim", obs_dim), ("act_dim", act_dim)):
+        want = getattr(agent_config, name, None)
+        if want is not None and want != have:
+            raise ValueError(f"the agent's {name} is {want}, the env's {have}")
+    bound = getattr(agent_config, "max_action", None)
+    if bound is not None and not (np.allclose(space.low, -bound) and np.allclose(space.high, bound)):
+        raise ValueError(f"the env's actions lie in [{np.min(space.low)}, {np.max(space.high)}], the agent's in "
+                         f"[-{bound}, {bound}] (set its max_action, or rescale the env's actions)")
+    return obs_dim, act_dim
+
+
 class MBPO:
     """Trains `agent` on rollouts of its own policy in the vector env `env` (autoreset disabled).
 
@@ -83,8 +111,11 @@ class MBPO:
         else:
             if env.num_envs != config.num_rollouts:
                 raise ValueError(f"env has num_envs={env.num_envs}, config.num_rollouts={config.num_rollouts}")
-            obs_dim = int(np.prod(env.single_observation_space.shape))
-            act_dim = int(np.prod(env.single_action_space.shape))
+            obs_dim, act_dim = _check_env(env, getattr(agent, "config", None))
+            env_k = getattr(getattr(env, "unwrapped", env), "rollout_length", None)
+            hook_k = getattr(patch_hook, "k", None)
+            if env_k is not None and hook_k is not None and env_k != hook_k:  # it would patch other states, or none
+                raise ValueError(f"the value-patch hook is for rollouts of k = {hook_k}, the env's are of k = {env_k}")
         if config.real_ratio > 0 and offline is None:
             raise ValueError("real_ratio > 0 needs offline data")
         # The batch size is the agent's (SACConfig/BCConfig.batch_size) unless given; the two may not disagree.
@@ -116,7 +147,12 @@ class MBPO:
         m = min(self.config.trajectories_kept, self.env.num_envs)
         traj = [np.asarray(obs[:m], dtype=np.float32)]
         n_trans, n_edge, rew_sum = 0, 0, 0.0
+        steps = 0
         while running.any():
+            if steps == MAX_ROLLOUT_STEPS:
+                raise ValueError(f"{int(running.sum())} rollouts still running after {steps:,} steps: the loop needs "
+                                 "an env that truncates every rollout (k steps)")
+            steps += 1
             act = self.agent.act(obs, deterministic=False)
             nxt, rew, term, trunc, info = self.env.step(act)
             edge = np.asarray(info.get("edge_of_reach", np.zeros(len(obs), dtype=bool)), dtype=bool)
@@ -179,6 +215,9 @@ class MBPO:
     def load_state_dict(self, state: dict) -> None:
         if state["seed"] != self.seed:
             raise ValueError(f"checkpoint is for seed {state['seed']}, this run has seed {self.seed}")
+        # a run may be continued to more epochs; its other settings are the run's
+        refuse_config_changes("MBPO config", state["config"], self.config,
+                              ignore=("epochs", "checkpoint_every", "trajectories_kept"))
         self.epoch = int(state["epoch"])
         self.agent.load_state_dict(state["agent"])
         self.buffer.load_state_dict(state["buffer"])
@@ -187,18 +226,21 @@ class MBPO:
 
     # ------------------------------------------------------------------------------------ run
     def run(self, run_dir: str | Path | None = None, on_epoch: Callable[[MBPO, dict], dict] | None = None,
-            resume: bool = True, show_progress: bool = False, extra_state: dict | None = None) -> list[dict]:
+            resume: bool = True, show_progress: bool = False, extra_state: dict | None = None,
+            on_start: Callable[[MBPO], None] | None = None) -> list[dict]:
         """Train to `config.epochs`, logging one CSV row per epoch to `run_dir/metrics.csv` and
         checkpointing to `run_dir/checkpoint.pt`; `on_epoch(self, row)` may add diagnostic columns.
         `extra_state` (a dict the caller mutates, e.g. diagnostic histories) is checkpointed too.
-        Returns the rows of this call."""
+        `on_start(self)` runs once the checkpoint is loaded (or the run starts over), before the first epoch:
+        the place for a caller's writes to the run directory, which a damaged or mismatched checkpoint must
+        not reach. Returns the rows of this call."""
         c = self.config
         logger = ckpt = None
         if run_dir is not None:
             run_dir = Path(run_dir)
             logger, ckpt = CSVLogger(run_dir / "metrics.csv"), run_dir / "checkpoint.pt"
             if resume and ckpt.is_file():
-                state = load_checkpoint(ckpt)
+                state = load_checkpoint(ckpt, expect="mbpo")
                 self.load_state_dict(state["mbpo"])
                 if extra_state is not None:
                     extra_state.clear()
@@ -207,6 +249,8 @@ class MBPO:
             else:  # starting over: the old checkpoint goes too, or a later resume would continue the old run
                 remove_outputs(run_dir, ckpt.name)
                 logger.start_fresh()
+        if on_start is not None:
+            on_start(self)
         rows = []
         while self.epoch < c.epochs:
             row = {"epoch": self.epoch + 1, **self.train_epoch(show_progress)}

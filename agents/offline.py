@@ -114,6 +114,10 @@ class OfflineSpec:
         k = self.hyperparameters()["rollout_length"]
         if self.probe_starts > 0 and k is not None and k >= self.probe_horizon:
             raise ValueError(f"the probe's horizon ({self.probe_horizon}) must exceed the rollout length ({k})")
+        hp = self.hyperparameters()
+        if hp["eta"] and hp["num_critics"] is not None and hp["num_critics"] < 2:  # before any data is loaded
+            raise ValueError(f"{self.algo}'s diversity term (eta {hp['eta']:g}) needs num_critics >= 2, got "
+                             f"{hp['num_critics']}")
         # A value given equal to the algorithm's default is the default: one run directory per setting.
         for name, default in self._default_hyperparameters().items():
             if getattr(self, name) is not None and getattr(self, name) == default:
@@ -247,9 +251,6 @@ def train_offline(spec: OfflineSpec, out_dir: str | Path = "runs/offline", devic
                      buffer_retain_epochs=spec.buffer_retain_epochs, real_ratio=hp["real_ratio"],
                      checkpoint_every=spec.checkpoint_every)
     trainer = MBPO(agent, env, cfg, seed=spec.seed, offline=offline, device=device)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    if not resume:
-        remove_outputs(run_dir, "policy.pt", "critics.pt")  # a finished run's (MBPO drops the checkpoint and metrics)
     model_sha = _model_sha256(env)
     # the run this one continues (a run started over continues none)
     old = read_json(run_dir / "spec.json") if resume and (run_dir / "checkpoint.pt").is_file() else {}
@@ -260,7 +261,13 @@ def train_offline(spec: OfflineSpec, out_dir: str | Path = "runs/offline", devic
     # how each start computed it: device, threads, code, CPU (agents.common.provenance)
     meta = {**asdict(spec), "hyperparameters": hp, "eval_env": eval_env_for_dataset(spec.dataset_id), "device": device,
             "model_sha256": model_sha, "computed_with": with_start(old.get("computed_with", []), device, threads)}
-    atomic_write_json(run_dir / "spec.json", meta, indent=1)
+
+    def on_start(_trainer):  # once the checkpoint has loaded: a damaged one leaves the run's files as they were
+        if not resume:
+            remove_outputs(run_dir, "policy.pt", "critics.pt")  # a finished run's (MBPO drops checkpoint, metrics)
+        atomic_write_json(run_dir / "spec.json", meta, indent=1)
+
+    run_dir.mkdir(parents=True, exist_ok=True)
     t0, c0 = time.time(), time.process_time()
 
     def on_epoch(tr_, row):
@@ -295,7 +302,7 @@ def train_offline(spec: OfflineSpec, out_dir: str | Path = "runs/offline", devic
         return out
 
     try:
-        trainer.run(run_dir, on_epoch=on_epoch, resume=resume)
+        trainer.run(run_dir, on_epoch=on_epoch, resume=resume, on_start=on_start)
     finally:
         if env is not None:
             env.close()

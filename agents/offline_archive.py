@@ -65,7 +65,7 @@ def _networks(run_dir: Path, epochs: int) -> bytes:
         return data
     if not (run_dir / "checkpoint.pt").is_file():
         raise ValueError(f"{run_dir} has neither critics.pt nor checkpoint.pt: its critics are gone")
-    state = load_checkpoint(run_dir / "checkpoint.pt")["mbpo"]
+    state = load_checkpoint(run_dir / "checkpoint.pt", expect="mbpo")["mbpo"]
     if int(state["epoch"]) != epochs:
         raise ValueError(f"{run_dir}/checkpoint.pt is of epoch {state['epoch']}, not the last epoch {epochs}")
     return _torch_bytes(SAC.from_state_dict(state["agent"]).networks_file(epoch=epochs, run=run_dir.name))

@@ -24,6 +24,7 @@ no v5 reward or termination depends). Its columns are the grid world's (`q_err_e
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -194,13 +195,12 @@ def probe_run(run_dir: str | Path, starts: int = 1000, horizon: int = 500, seed:
         networks, state = load_checkpoint(run_dir / "critics.pt"), None
         agent, epoch = SAC.from_networks_file(networks), int(networks["meta"]["epoch"])
     else:
-        state = load_checkpoint(run_dir / "checkpoint.pt")["mbpo"]
+        state = load_checkpoint(run_dir / "checkpoint.pt", expect="mbpo")["mbpo"]
         agent, epoch = SAC.from_state_dict(state["agent"]), int(state["epoch"])
     k = spec.get("hyperparameters", {}).get("rollout_length")
     probe = probe_agent(agent, spec["dataset_id"], starts=starts, horizon=horizon, seed=seed, rollout_length=k)
     if k is not None and state is not None:  # a model-based run's checkpoint holds the rollout buffer
-        buffer = EpochReplayBuffer(agent.config.obs_dim, agent.config.act_dim, state["buffer"]["retain_epochs"])
-        buffer.load_state_dict(state["buffer"])
+        buffer = EpochReplayBuffer.from_state_dict(state["buffer"])
         probe.update(probe_buffer(agent, buffer.arrays(), spec["dataset_id"], starts, horizon, seed))
     return {"run": run_dir.name, "epoch": epoch, **probe}
 
@@ -219,7 +219,9 @@ def format_probe(p: dict) -> str:
             + ("" if "q_err_edge" not in p else
                f"; in the rollout buffer ({100 * p['edge_share_buffer']:.1f} % of its transitions end at an "
                f"edge-of-reach state, one never trained on): error {p['q_err_edge']:+.1f} (+-{p['q_err_edge_se']:.1f}) "
-               f"at {p['diag_edge_states']} of those states (true value {p['q_true_edge']:.1f}) vs "
-               f"{p['q_err_other']:+.1f} (+-{p['q_err_other_se']:.1f}) at as many of its other "
-               f"next states (true value {p['q_true_other']:.1f}); ensemble variance {p['var_edge']:.3g} vs "
-               f"{p['var_other']:.3g}"))
+               f"at {p['diag_edge_states']} of those states (true value {p['q_true_edge']:.1f}) "
+               + ("(the buffer holds no other next states to compare with, as at k = 1, where every next state "
+                  f"is edge-of-reach); ensemble variance {p['var_edge']:.3g}" if math.isnan(p["q_err_other"]) else
+                  f"vs {p['q_err_other']:+.1f} (+-{p['q_err_other_se']:.1f}) at as many of its other next states "
+                  f"(true value {p['q_true_other']:.1f}); ensemble variance {p['var_edge']:.3g} vs "
+                  f"{p['var_other']:.3g}")))

@@ -368,7 +368,8 @@ def write_report(runs: list[dict], out: Path) -> int:
     from .gridworld_plots import figure2, figure3, figure4
 
     out.mkdir(parents=True, exist_ok=True)
-    report = []
+    report, figures = [], []
+
     def section(r) -> tuple[int, tuple]:
         return r["spec"]["k"], tuple(r["spec"].get("goal", GridWorldParams().goal))
 
@@ -380,9 +381,10 @@ def write_report(runs: list[dict], out: Path) -> int:
             groups.setdefault(name, []).append(r)
         params = GridWorldParams(goal=goal)
         tag = "" if params == GridWorldParams() else f"_g{goal[0]:g},{goal[1]:g}"
-        figure2(groups, out / f"figure2_k{k}{tag}.png", k, params)
-        figure3(groups, out / f"figure3_k{k}{tag}.png")
-        figure4(groups, out / f"figure4_k{k}{tag}.png", k, params)
+        figures += [f"figure{n}_k{k}{tag}.png" for n in (2, 3, 4)]
+        figure2(groups, out / figures[-3], k, params)
+        figure3(groups, out / figures[-2])
+        figure4(groups, out / figures[-1], k, params)
         rows, md = results_table(ks)
         env = ks[0]["spec"]["env_id"] + ("" if k in (5, 10) else f" with rollout_length={k}, a variant")
         at = "" if not tag else f", goal ({goal[0]:g}, {goal[1]:g})"
@@ -396,5 +398,5 @@ def write_report(runs: list[dict], out: Path) -> int:
             "the evaluation episodes (goal (4, 8) unless a section names another).\n\n" + "\n".join(report))
     atomic_write_bytes(out / "results.md", text.encode())
     print("\n" + text)
-    print(f"Figures: {', '.join(sorted(p.name for p in out.glob('figure*.png')))} in {out}/")
+    print(f"Figures: {', '.join(sorted(figures))} in {out}/")  # this report's, not older calls' left in `out`
     return 0

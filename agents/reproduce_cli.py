@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from eor_envs.cli import count, nonnegative
+from eor_envs.cli import count, directory, nonnegative
 
 from . import reproduce
 from .gridworld import AGENTS
@@ -31,6 +31,8 @@ class _SeedCount(argparse.Action):
             given = " ".join(map(str, values))
             parser.error(f"--seeds is a count here: N seeds per agent, seeds 0 .. N-1 (got {given}; `eor train` and "
                          "`eor evaluate` take seed numbers)")
+        if values[0] < 1:  # checked here, after the list: `--seeds 0 1 2` (seed numbers) gets the message above
+            parser.error(f"argument --seeds: must be >= 1, got {values[0]}")
         setattr(namespace, self.dest, values[0])
 
 
@@ -39,7 +41,7 @@ def add_parser(subparsers, command: str) -> None:
                               description=reproduce.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("experiment", choices=["gridworld"])
     p.add_argument("--preset", choices=[*sorted(reproduce.PRESETS), "study"], default="demo")
-    p.add_argument("--seeds", type=count(), nargs="+", action=_SeedCount, default=None, metavar="N",
+    p.add_argument("--seeds", type=count(-(2**63)), nargs="+", action=_SeedCount, default=None, metavar="N",
                    help="how many seeds per agent, seeds 0 .. N-1 (default: preset; a count, unlike eor train's "
                         "and eor evaluate's seed numbers)")
     p.add_argument("--agents", type=_agents, default="sac,oracle,ravl",
@@ -61,7 +63,7 @@ def add_parser(subparsers, command: str) -> None:
                    help="hand-derived critic and actor gradients (SACConfig(manual_critic_grad=True)): the same "
                         "losses, 1.05-1.15x faster updates at width 64, ~1.25x at width 256; runs are tagged _mg")
     p.add_argument("--corl", action="store_true", help=CORL_HELP)
-    p.add_argument("--out", default="runs/gridworld")
+    p.add_argument("--out", type=directory, default="runs/gridworld", help="default: %(default)s")
     p.add_argument("--no-resume", action="store_true")
     p.add_argument("--summarize", action="store_true", help="only print the table of every run under --out")
     p.add_argument("--verdicts", action="store_true",

@@ -37,7 +37,9 @@ import torch
 from torch import nn
 
 from eor_envs.hardware import warn_if_bf16_emulated
+from eor_envs.rollout import check_count, check_number
 
+from .common.checkpoint import refuse_config_changes
 from .common.critic_grads import critic_loss_backward, min_critic_action_grad
 from .common.networks import CriticEnsemble, TanhGaussianActor
 
@@ -75,20 +77,27 @@ class SACConfig:
     def __post_init__(self):
         if self.update_order not in UPDATE_ORDERS:
             raise ValueError(f"update_order must be one of {UPDATE_ORDERS}, got {self.update_order!r}")
-        if self.obs_dim < 1 or self.act_dim < 1:
-            raise ValueError(f"obs_dim and act_dim must be >= 1, got {self.obs_dim}, {self.act_dim}")
-        if self.num_critics < 1:
-            raise ValueError(f"num_critics must be >= 1, got {self.num_critics}")
-        if self.eta < 0:
-            raise ValueError(f"eta must be >= 0, got {self.eta}")
+        for name in ("obs_dim", "act_dim", "num_critics", "hidden", "layers", "batch_size"):
+            check_count(getattr(self, name), name)  # an int: 2.5 critics or True would reach torch as obscure errors
+        check_number(self.eta, "eta", low=0)
         if self.eta > 0 and self.num_critics < 2:
             raise ValueError("the diversity term (eta > 0) needs num_critics >= 2")
+        check_number(self.lr, "lr", low=0, open_low=True)
+        check_number(self.gamma, "gamma", low=0, high=1, open_high=True)
+        check_number(self.tau, "tau", low=0, high=1, open_low=True)
+        check_number(self.init_alpha, "init_alpha", low=0, open_low=True)
+        check_number(self.max_action, "max_action", low=0, open_low=True)
+        if self.target_entropy is not None:
+            check_number(self.target_entropy, "target_entropy")
+        for name in ("auto_alpha", "autocast_bf16", "manual_critic_grad", "corl_init"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
+        try:
+            torch.device(self.device)
+        except (RuntimeError, TypeError) as err:
+            raise ValueError(f"device must be a torch device such as 'cpu' or 'cuda', got {self.device!r}") from err
         if self.manual_critic_grad and self.autocast_bf16:
             raise ValueError("manual_critic_grad computes in fp32: it cannot be combined with autocast_bf16")
-        if not self.init_alpha > 0:
-            raise ValueError(f"init_alpha must be > 0, got {self.init_alpha}")
-        if not 0 <= self.gamma < 1 or not 0 < self.tau <= 1 or self.lr <= 0 or self.batch_size < 1:
-            raise ValueError(f"invalid SACConfig: {self}")
 
     @property
     def entropy_target(self) -> float:
@@ -332,6 +341,7 @@ class SAC:
     def load_state_dict(self, state: dict) -> None:
         # Optimizers keep the loaded tensors themselves (no copy when dtype/device match): copy first so
         # that two agents never share Adam moments.
+        refuse_config_changes("SAC config", state["config"], self.config, ignore=("device",))
         state = copy.deepcopy(state)
         self.actor.load_state_dict(state["actor"])
         self.critic.load_state_dict(state["critic"])

@@ -20,7 +20,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from eor_envs.cli import count, nonnegative, seed
+from eor_envs.cli import count, directory, nonnegative, seed
 
 # `--corl` of `eor train` and `eor reproduce gridworld` (agents.sac.corl_options)
 CORL_HELP = ("CORL's EDAC details (the paper's base, appendix D): an update runs alpha -> actor -> critic instead of "
@@ -34,10 +34,11 @@ def add_parser(subparsers, command: str) -> None:
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("algo", nargs="?", choices=ALGOS)
     p.add_argument("--dataset", help="an eor MuJoCo dataset id, e.g. eor/hopper/medium-v0")
-    p.add_argument("--seeds", type=seed(), nargs="+", default=[0])
-    p.add_argument("--epochs", type=count(), default=50)
-    p.add_argument("--updates", type=count(), default=1000, help="gradient updates per epoch")
-    p.add_argument("--rollouts", type=count(), default=50_000, help="rollouts per epoch (model-based algorithms)")
+    p.add_argument("--seeds", type=seed(), nargs="+", default=[0], help="seed numbers, one run each (default: 0)")
+    p.add_argument("--epochs", type=count(), default=50, help="default: %(default)s")
+    p.add_argument("--updates", type=count(), default=1000, help="gradient updates per epoch (default: %(default)s)")
+    p.add_argument("--rollouts", type=count(), default=None,
+                   help="rollouts per epoch (model-based algorithms; default 50,000, table 6)")
     p.add_argument("--k", type=count(), default=None, help="rollout length (default: the algorithm's)")
     p.add_argument("--real-ratio", type=float, default=None, help="share of each batch from the dataset")
     p.add_argument("--critics", type=count(1), default=None, help="critic ensemble size N")
@@ -51,7 +52,7 @@ def add_parser(subparsers, command: str) -> None:
     p.add_argument("--eval-every", type=count(), default=5, help="evaluate on the real env every this many epochs")
     p.add_argument("--eval-episodes", type=count(), default=None,
                    help="episodes per evaluation (default 10 while training, 100 with --archive)")
-    p.add_argument("--out", default="runs/offline")
+    p.add_argument("--out", type=directory, default="runs/offline", help="default: %(default)s")
     p.add_argument("--device", default="cpu")
     p.add_argument("--threads", type=count(), default=1, help="torch CPU threads")
     p.add_argument("--no-resume", action="store_true")
@@ -150,7 +151,8 @@ def _run(args) -> int:
         raise SystemExit(f"--seeds names a seed twice ({' '.join(map(str, args.seeds))}): one run dir each")
     try:
         specs = [OfflineSpec(algo=args.algo, dataset_id=args.dataset, seed=s, epochs=args.epochs,
-                             updates_per_epoch=args.updates, num_rollouts=args.rollouts, rollout_length=args.k,
+                             updates_per_epoch=args.updates, rollout_length=args.k,
+                             **({} if args.rollouts is None else {"num_rollouts": args.rollouts}),
                              real_ratio=args.real_ratio, num_critics=args.critics, eta=args.eta,
                              penalty_coef=args.penalty_coef, model_path=args.model_path,
                              manual_grad=args.manual_grad, corl=args.corl,
@@ -159,7 +161,9 @@ def _run(args) -> int:
                              **({} if args.probe_starts is None else {"probe_starts": args.probe_starts}))
                  for s in args.seeds]
     except ValueError as err:
-        raise SystemExit(str(err)) from None
+        raise SystemExit(str(err).replace("num_rollouts not applicable", "--rollouts not applicable")) from None
+    if args.rollouts is not None and specs[0].hyperparameters()["dynamics"] == "none":  # given at its default too
+        raise SystemExit(f"{args.algo} is model-free (no rollouts): --rollouts not applicable")
     hp = ", ".join(f"{k} {v}" for k, v in specs[0].hyperparameters().items() if v is not None)
     print(f"eor train {args.algo} on {args.dataset} ({hp}): {args.epochs} epochs x "
           f"{args.updates} updates, seeds {args.seeds}, into {args.out}/")

@@ -11,6 +11,7 @@ import math
 import os
 import pickle
 import sys
+from pathlib import Path
 
 # command -> module defining add_parser(subparsers, command); `args.func(args)` runs the command.
 COMMANDS = {
@@ -58,6 +59,18 @@ def nonnegative(text: str) -> float:
     if not math.isfinite(value) or value < 0:
         raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
     return value
+
+
+def directory(text: str) -> str:
+    """An argparse type for an output directory (`--out`): an existing file there, or above it, is refused up
+    front (mkdir would raise a bare FileExistsError after the work began)."""
+    path = Path(text)
+    if text == "":
+        raise argparse.ArgumentTypeError("is empty; give a directory")
+    blocking = next((p for p in (path, *path.parents) if p.exists() and not p.is_dir()), None)
+    if blocking is not None:
+        raise argparse.ArgumentTypeError(f"{blocking} is a file, not a directory")
+    return text
 
 
 # What a user's bad input raises deep inside a command (a file that is not a checkpoint, a results file

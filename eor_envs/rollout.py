@@ -31,6 +31,7 @@ Semantics of `TruncatedRolloutVectorEnv`:
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Mapping
 from typing import Any, Protocol, runtime_checkable
@@ -130,6 +131,22 @@ def check_count(value, name: str, minimum: int = 1, maximum: int | None = None) 
         bound = f">= {minimum}" if maximum is None else f"in [{minimum}, {maximum}]"
         raise ValueError(f"{name} must be {bound}, got {value}")
     return int(value)
+
+
+def check_number(value, name: str, low: float | None = None, high: float | None = None, open_low: bool = False,
+                 open_high: bool = False) -> float:
+    """A real-valued setting (a learning rate, a weight, a ratio): a finite int or float (not a bool or string) in
+    the given bounds, closed unless `open_low`/`open_high`; else ValueError naming `name` and the bounds."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | float | np.integer | np.floating):
+        raise ValueError(f"{name} must be a number, got {type(value).__name__} {value!r}")
+    ok = math.isfinite(value) and (low is None or (value > low if open_low else value >= low)) and (
+        high is None or (value < high if open_high else value <= high))
+    if not ok:
+        lo = "" if low is None else f"{'>' if open_low else '>='} {low}"
+        hi = "" if high is None else f"{'<' if open_high else '<='} {high}"
+        bounds = " and ".join(filter(None, (lo, hi)))
+        raise ValueError(f"{name} must be a finite number{' ' + bounds if bounds else ''}, got {value!r}")
+    return float(value)
 
 
 def reset_options(options) -> dict:

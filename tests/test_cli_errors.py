@@ -173,3 +173,30 @@ def test_model_commands_report_in_the_cli_form(tmp_path, capsys):
     assert f"eor model eval: error: {tmp_path} is a directory, not a learned model file" in capsys.readouterr().err
     assert main(["model", "train", "--dataset", "eor/gridworld/random-v0", "--out", str(tmp_path / "m.pt")]) == 2
     assert capsys.readouterr().err.startswith("eor model train: error: eor/gridworld/random-v0: not a MuJoCo")
+
+
+def test_seed_numbers_given_to_reproduce_get_the_count_message(tmp_path, capsys):
+    """`--seeds 0 1 2`, copied from `eor train`, is named as seed numbers, not refused for its 0."""
+    with pytest.raises(SystemExit):
+        main(["reproduce", "gridworld", "--out", str(tmp_path / "runs"), "--seeds", "0", "1", "2"])
+    assert "--seeds is a count here: N seeds per agent, seeds 0 .. N-1 (got 0 1 2" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["reproduce", "gridworld", "--out", str(tmp_path / "runs"), "--seeds", "0"])
+    assert "argument --seeds: must be >= 1, got 0" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", [["reproduce", "gridworld"], ["train", "bc", "--dataset", "eor/hopper/medium-v0"]])
+def test_an_out_directory_that_is_a_file_is_refused_up_front(tmp_path, capsys, command):
+    (tmp_path / "taken").write_text("x")
+    for out in ("taken", "taken/runs"):
+        with pytest.raises(SystemExit) as exit_:
+            main([*command, "--out", str(tmp_path / out)])
+        assert exit_.value.code == 2
+        assert f"argument --out: {tmp_path / 'taken'} is a file, not a directory" in capsys.readouterr().err
+
+
+def test_rollouts_for_a_model_free_algorithm_are_refused_even_at_their_default(tmp_path, capsys):
+    assert main(["train", "bc", "--dataset", "eor/hopper/medium-v0", "--rollouts", "50000",
+                 "--out", str(tmp_path)]) == 2
+    assert "eor train: error: bc is model-free (no rollouts): --rollouts not applicable" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())

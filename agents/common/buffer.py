@@ -160,9 +160,26 @@ class EpochReplayBuffer:
         epochs = [{k: v.copy() for k, v in e.items()} for e in self._epochs]
         return {"retain_epochs": self.retain_epochs, "epochs": epochs}
 
+    @classmethod
+    def from_state_dict(cls, state: dict) -> EpochReplayBuffer:
+        """The buffer that saved `state`, with its fields (a probe reads a run's buffer without the run's loop)."""
+        first = next((e for e in state["epochs"] if e), None)
+        if first is None:
+            raise ValueError("the checkpoint's buffer holds no transitions")
+        core = ("obs", "act", "rew", "next_obs", "done")
+        extra = {k: (v.shape[1:], v.dtype) for k, v in first.items() if k not in core}
+        buffer = cls(first["obs"].shape[1], first["act"].shape[1], int(state["retain_epochs"]), extra_fields=extra)
+        buffer.load_state_dict(state)
+        return buffer
+
     def load_state_dict(self, state: dict) -> None:
         if int(state["retain_epochs"]) != self.retain_epochs:
             raise ValueError(f"checkpoint retains {state['retain_epochs']} epochs, "
                              f"this buffer {self.retain_epochs}")
+        fields = {"obs", "act", "rew", "next_obs", "done", *self.extra_fields}
+        for e in state["epochs"]:
+            if e and set(e) != fields:  # e.g. a value-patch hook added or dropped since the checkpoint
+                raise ValueError(f"the checkpoint's buffer holds the fields {sorted(e)}, this run's "
+                                 f"{sorted(fields)} (a value-patch hook or its fields changed?)")
         self._epochs = deque((dict(e) for e in state["epochs"]), maxlen=self.retain_epochs)
         self._flat = None

@@ -70,6 +70,16 @@ def test_same_seed_same_metrics_and_resume_extends(dataset, tiny_model, tmp_path
                                                                          start_record("cpu", 2)]
 
 
+def test_a_damaged_checkpoint_leaves_the_runs_spec_json_as_it_was(dataset, tiny_model, tmp_path):
+    """spec.json (and a finished run's policy) change only once the checkpoint has loaded."""
+    run = train_offline(_spec("bc", tiny_model, epochs=1), tmp_path)
+    before = {n: (run / n).read_bytes() for n in ("spec.json", "policy.pt")}
+    (run / "checkpoint.pt").write_bytes(b"\x80junk")
+    with pytest.raises(ValueError, match="checkpoint.pt is damaged"):
+        train_offline(_spec("bc", tiny_model, epochs=2), tmp_path)
+    assert {n: (run / n).read_bytes() for n in before} == before
+
+
 def test_a_run_dir_with_other_settings_is_not_continued(dataset, tiny_model, tmp_path):
     other = tmp_path / "elsewhere" / tiny_model.name  # another model file with the same name: same run name
     other.parent.mkdir()
