@@ -61,6 +61,9 @@ def build_specs(args) -> list[GridRunSpec]:
               "updates_per_epoch": args.updates or None, "manual_grad": args.manual_grad or None,
               "corl": args.corl or None}
     ravl = {"num_critics": args.ravl_critics or None, "eta": args.ravl_eta}
+    given = [f for f, v in (("--ravl-critics", args.ravl_critics), ("--ravl-eta", args.ravl_eta)) if v is not None]
+    if given and "ravl" not in args.agents.split(","):
+        raise SystemExit(f"{' and '.join(given)}: --agents {args.agents} runs no RAVL, so it would be ignored")
     return [preset_spec(args.preset, agent, k, seed, **common, **(ravl if agent == "ravl" else {}))
             for k in ((args.k,) if args.k else p["ks"]) for agent in args.agents.split(",")
             for seed in range(args.seeds or p["seeds"])]

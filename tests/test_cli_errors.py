@@ -200,3 +200,9 @@ def test_rollouts_for_a_model_free_algorithm_are_refused_even_at_their_default(t
                  "--out", str(tmp_path)]) == 2
     assert "eor train: error: bc is model-free (no rollouts): --rollouts not applicable" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
+
+
+def test_ravl_flags_without_ravl_are_refused_not_ignored(tmp_path, capsys):
+    assert main(["reproduce", "gridworld", "--agents", "sac", "--ravl-eta", "5", "--out", str(tmp_path)]) == 2
+    assert "--ravl-eta: --agents sac runs no RAVL, so it would be ignored" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
