@@ -90,7 +90,8 @@ def _check_env(env, agent_config) -> tuple[int, int]:
         if want is not None and want != have:
             raise ValueError(f"the agent's {name} is {want}, the env's {have}")
     bound = getattr(agent_config, "max_action", None)
-    if bound is not None and not (np.allclose(space.low, -bound) and np.allclose(space.high, bound)):
+    finite = np.isfinite(space.low).all() and np.isfinite(space.high).all()  # ClipAction widens to +-inf: fine
+    if bound is not None and finite and not (np.allclose(space.low, -bound) and np.allclose(space.high, bound)):
         raise ValueError(f"the env's actions lie in [{np.min(space.low)}, {np.max(space.high)}], the agent's in "
                          f"[-{bound}, {bound}] (set its max_action, or rescale the env's actions)")
     return obs_dim, act_dim
@@ -218,9 +219,10 @@ class MBPO:
         # a run may be continued to more epochs; its other settings are the run's
         refuse_config_changes("MBPO config", state["config"], self.config,
                               ignore=("epochs", "checkpoint_every", "trajectories_kept"))
-        self.epoch = int(state["epoch"])
-        self.agent.load_state_dict(state["agent"])
+        self.buffer.check_state_dict(state["buffer"])  # every check before anything is loaded: a refusal leaves
+        self.agent.load_state_dict(state["agent"])  # this object as it was (the agent checks its config first)
         self.buffer.load_state_dict(state["buffer"])
+        self.epoch = int(state["epoch"])
         self.batch_rng.bit_generator.state = state["batch_rng"]
         self.last_trajectories = state["last_trajectories"]
 

@@ -11,6 +11,7 @@ as one only when the caller has imported torch already.
 from __future__ import annotations
 
 import importlib
+import inspect
 import os
 import sys
 import traceback
@@ -82,7 +83,7 @@ def load_agent_checkpoint(path: str | os.PathLike) -> Policy:
         raise ValueError(f"{path} is not a torch checkpoint (eor's policy.pt or checkpoint.pt); the policy forms "
                          "are 'module:attr', an eor checkpoint file, or a Python object")
     try:
-        obj = load_checkpoint(path)
+        obj = load_checkpoint(path, resume_hint=False)  # `eor evaluate` has no --no-resume to suggest
     except Exception as err:  # torch raises many kinds of errors on a file that is not a checkpoint
         raise ValueError(f"cannot load {path} as an eor checkpoint: {err}") from err
     found = _sac_state(obj)
@@ -128,7 +129,7 @@ def as_policy(policy) -> Policy:
         return _module_policy(policy)
     if callable(getattr(policy, "act", None)):
         return lambda obs: policy.act(obs)
-    if callable(getattr(policy, "predict", None)):
+    if _sb3_predict(policy):
         return lambda obs: policy.predict(obs, deterministic=True)[0]
     if callable(policy):
         return policy
@@ -139,7 +140,20 @@ def as_policy(policy) -> Policy:
 def _is_torch_module(obj) -> bool:
     torch = sys.modules.get("torch")  # a torch module exists only if torch was imported: never import it here
     return (torch is not None and isinstance(obj, torch.nn.Module)
-            and not any(callable(getattr(obj, name, None)) for name in ("act", "predict")))
+            and not callable(getattr(obj, "act", None)) and not _sb3_predict(obj))
+
+
+def _sb3_predict(obj) -> bool:
+    """Whether `obj.predict` is Stable-Baselines3's form, `predict(obs, deterministic=...)`: a module's own
+    `predict(x)` (a user's helper) is not, and such a module is called as a module."""
+    predict = getattr(obj, "predict", None)
+    if not callable(predict):
+        return False
+    try:
+        params = inspect.signature(predict).parameters
+    except (TypeError, ValueError):  # a builtin without a signature: take it at its word
+        return True
+    return "deterministic" in params or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
 
 
 def _module_policy(net) -> Policy:

@@ -172,7 +172,8 @@ class EpochReplayBuffer:
         buffer.load_state_dict(state)
         return buffer
 
-    def load_state_dict(self, state: dict) -> None:
+    def check_state_dict(self, state: dict) -> None:
+        """ValueError if `state` is of a buffer with other settings or fields (nothing is loaded)."""
         if int(state["retain_epochs"]) != self.retain_epochs:
             raise ValueError(f"checkpoint retains {state['retain_epochs']} epochs, "
                              f"this buffer {self.retain_epochs}")
@@ -181,5 +182,8 @@ class EpochReplayBuffer:
             if e and set(e) != fields:  # e.g. a value-patch hook added or dropped since the checkpoint
                 raise ValueError(f"the checkpoint's buffer holds the fields {sorted(e)}, this run's "
                                  f"{sorted(fields)} (a value-patch hook or its fields changed?)")
+
+    def load_state_dict(self, state: dict) -> None:
+        self.check_state_dict(state)
         self._epochs = deque((dict(e) for e in state["epochs"]), maxlen=self.retain_epochs)
         self._flat = None

@@ -4,6 +4,9 @@ renamed over the target, so a run killed mid-write never leaves a truncated chec
 from __future__ import annotations
 
 import os
+import pickle
+import struct
+import zipfile
 from dataclasses import MISSING, fields
 from pathlib import Path
 
@@ -24,17 +27,28 @@ def remove_outputs(run_dir: str | os.PathLike, *names: str) -> None:
         (Path(run_dir) / name).unlink(missing_ok=True)
 
 
-def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = "cpu", expect: str | None = None):
+# What torch.load raises on a file that is truncated, not torch's, or has a flipped byte (a bad UTF-8 string, a
+# garbled opcode or length). Not here, so raised as they are: MemoryError, OSError (a disk or permission error)
+# and ImportError/AttributeError (code that changed since the save): the file is intact, and starting over
+# would throw a good checkpoint away.
+DAMAGE = (RuntimeError, EOFError, pickle.UnpicklingError, zipfile.BadZipFile, ValueError, KeyError, IndexError,
+          TypeError, struct.error)
+
+
+def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = "cpu", expect: str | None = None,
+                    resume_hint: bool = True):
     """Load what `save_checkpoint` wrote. Checkpoints hold numpy RNG states, hence weights_only=False:
     load only checkpoints you wrote yourself. `expect`: the key the checkpoint must hold (e.g. "mbpo"), so that
-    another kind of file (a policy.pt copied over a checkpoint.pt) is named as such, not met as a KeyError."""
+    another kind of file (a policy.pt copied over a checkpoint.pt) is named as such, not met as a KeyError.
+    `resume_hint`: a damaged run checkpoint's message says how to start the run over (training commands)."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no checkpoint at {path}")
-    hint = "; rerun with --no-resume (resume=False) to start the run over" if path.name == "checkpoint.pt" else ""
+    hint = ("; rerun with --no-resume (resume=False) to start the run over"
+            if resume_hint and path.name == "checkpoint.pt" else "")
     try:
         obj = torch.load(path, map_location=map_location, weights_only=False)
-    except Exception as err:  # truncated, not torch's, a flipped byte: torch and pickle raise many kinds
+    except DAMAGE as err:
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         raise ValueError(f"{path} is damaged and cannot be loaded ({type(err).__name__}: {first}){hint}") from err
     if expect is not None and not (isinstance(obj, dict) and expect in obj):

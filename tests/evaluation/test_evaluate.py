@@ -161,6 +161,16 @@ def test_a_torch_module_with_predict_is_called_through_predict():
     np.testing.assert_array_equal(evaluate(SB3LikePolicy(), GRID, episodes=4).returns,
                                   evaluate(optimal_policy, GRID, episodes=4).returns)
 
+    class OwnPredict(torch.nn.Module):  # a user's helper named predict, without SB3's `deterministic`: a module
+        def forward(self, obs):
+            return torch.as_tensor(optimal_policy(obs.numpy()))
+
+        def predict(self, obs):
+            return self(obs)
+
+    np.testing.assert_allclose(evaluate(OwnPredict(), GRID, episodes=4).returns,  # float32 observations
+                               evaluate(optimal_policy, GRID, episodes=4).returns, rtol=1e-6)
+
 
 def test_the_cli_shows_the_traceback_with_eor_traceback(tmp_path, monkeypatch, capsys):
     from eor_envs.cli import main

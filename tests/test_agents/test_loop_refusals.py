@@ -22,7 +22,7 @@ TINY = {"hidden": 16, "layers": 2, "num_rollouts": 64, "updates_per_epoch": 10, 
         "checkpoint_every": 1}
 
 
-def _loop(tmp_path, sac_kw=None, mbpo_kw=None, hook=False, epochs=1):
+def _loop(sac_kw=None, mbpo_kw=None, hook=False, epochs=1):
     env = gym.make_vec("eor/GridWorldRolloutK5-v0", num_envs=32, vectorization_mode="vector_entry_point")
     agent = SAC(SACConfig(**{**dict(obs_dim=2, act_dim=2, hidden=8, layers=1, batch_size=16), **(sac_kw or {})}),
                 seed=0)
@@ -39,11 +39,35 @@ def _loop(tmp_path, sac_kw=None, mbpo_kw=None, hook=False, epochs=1):
     ({"hook": True}, "a value-patch hook or its fields changed?"),
 ])
 def test_a_resume_under_other_settings_is_refused_naming_them(tmp_path, change, named):
-    _loop(tmp_path).run(tmp_path / "run")
+    _loop().run(tmp_path / "run")
+    refused = _loop(epochs=2, **change)
     with pytest.raises(ValueError, match="differs from this run's|the checkpoint's buffer holds") as info:
-        _loop(tmp_path, epochs=2, **change).run(tmp_path / "run")
+        refused.run(tmp_path / "run")
     assert named in str(info.value)
-    _loop(tmp_path, epochs=2).run(tmp_path / "run")  # more epochs alone continue the run
+    assert refused.epoch == 0 and len(refused.buffer) == 0  # nothing of the checkpoint was loaded
+    _loop(epochs=2).run(tmp_path / "run")  # more epochs alone continue the run
+
+
+def test_intervals_and_kept_trajectories_may_change_on_resume(tmp_path):
+    _loop().run(tmp_path / "run")
+    rows = _loop(epochs=2, mbpo_kw={"checkpoint_every": 5, "trajectories_kept": 3}).run(tmp_path / "run")
+    assert [r["epoch"] for r in rows] == [2]
+
+
+def test_an_intact_checkpoint_that_fails_to_load_is_not_called_damaged(tmp_path, monkeypatch):
+    """Code that changed since the save (a class moved), a full disk, memory: the file is fine, and the message must
+    not advise starting the run over."""
+    import sys
+    import types
+
+    mod = types.ModuleType("eor_tmp_saved_mod")
+    exec("class Thing:\n    pass\n", mod.__dict__)
+    mod.Thing.__module__ = "eor_tmp_saved_mod"
+    monkeypatch.setitem(sys.modules, "eor_tmp_saved_mod", mod)
+    path = save_checkpoint(tmp_path / "checkpoint.pt", {"mbpo": mod.Thing()})
+    monkeypatch.delitem(sys.modules, "eor_tmp_saved_mod")
+    with pytest.raises(ModuleNotFoundError):
+        load_checkpoint(path)
 
 
 def test_a_foreign_or_damaged_checkpoint_is_named(tmp_path):
@@ -98,6 +122,15 @@ def test_an_env_the_agent_cannot_act_in_is_refused():
     wrong_size = SAC(SACConfig(obs_dim=2, act_dim=1, hidden=8, layers=1, max_action=2.0), seed=0)
     with pytest.raises(ValueError, match="the agent's obs_dim is 2, the env's 3"):
         MBPO(wrong_size, _Pendulum.make(vector_kwargs=off), cfg)
+
+
+def test_an_env_that_clips_actions_itself_is_accepted():
+    """Gymnasium's ClipAction widens the action space to +-inf: any action the agent gives is fine."""
+    from gymnasium.wrappers.vector import ClipAction
+
+    env = ClipAction(gym.make_vec("eor/GridWorldRolloutK5-v0", num_envs=8, vectorization_mode="vector_entry_point"))
+    agent = SAC(SACConfig(obs_dim=2, act_dim=2, hidden=8, layers=1, batch_size=8), seed=0)
+    assert MBPO(agent, env, MBPOConfig(num_rollouts=8)).collect()["rollout_transitions"] == 8 * 5
 
 
 def test_a_patch_hook_for_another_k_is_refused():
