@@ -115,6 +115,8 @@ class OfflineSpec:
         if self.probe_starts > 0 and k is not None and k >= self.probe_horizon:
             raise ValueError(f"the probe's horizon ({self.probe_horizon}) must exceed the rollout length ({k})")
         hp = self.hyperparameters()
+        if self.algo == "sac-n" and hp["eta"]:  # its name would file an EDAC run under SAC-N
+            raise ValueError(f"sac-n has no diversity term (eta 0); eta {hp['eta']:g} makes it EDAC: use edac")
         if hp["eta"] and hp["num_critics"] is not None and hp["num_critics"] < 2:  # before any data is loaded
             raise ValueError(f"{self.algo}'s diversity term (eta {hp['eta']:g}) needs num_critics >= 2, got "
                              f"{hp['num_critics']}")

@@ -117,6 +117,8 @@ def test_defaults_follow_the_papers_tables():
     ({"eta": float("nan")}, "eta must be a finite number"),
     ({"algo": "bc", "num_rollouts": 10}, "model-free.*num_rollouts"),
     ({"algo": "mbpo", "rollout_length": 500}, r"probe's horizon \(500\) must exceed the rollout length \(500\)"),
+    ({"algo": "sac-n", "eta": 1.0}, "sac-n has no diversity term .* makes it EDAC: use edac"),
+    ({"algo": "ravl", "num_critics": 1}, r"ravl's diversity term \(eta 100\) needs num_critics >= 2, got 1"),
 ])
 def test_bad_settings_are_refused_with_the_reason(kw, match):
     with pytest.raises(ValueError, match=match):
