@@ -73,10 +73,13 @@ class Agent(Protocol):
 MAX_ROLLOUT_STEPS = 10_000  # a rollout env truncates at its k; an env that never does would fill memory forever
 
 
-def _check_env(env, agent_config) -> tuple[int, int]:
+def _check_env(env, agent_config, patch_hook) -> tuple[int, int]:
     """(obs_dim, act_dim) of a vector env fit for the loop: continuous (Box) actions in the agent's bounds and its
-    observation size, and autoreset off (an autoresetting env would put the next rollout's first observation
-    where the last one's final next state belongs)."""
+    observation size, autoreset off (an autoresetting env would put the next rollout's first observation where
+    the last one's final next state belongs), and the rollout length a value-patch hook was made for."""
+    env_k, hook_k = getattr(getattr(env, "unwrapped", env), "rollout_length", None), getattr(patch_hook, "k", None)
+    if env_k is not None and hook_k is not None and env_k != hook_k:  # it would patch other states, or none
+        raise ValueError(f"the value-patch hook is for rollouts of k = {hook_k}, the env's are of k = {env_k}")
     space = env.single_action_space
     if not isinstance(space, Box):
         raise ValueError(f"the env's action space is {space}; the agents need continuous (Box) actions")
@@ -112,11 +115,7 @@ class MBPO:
         else:
             if env.num_envs != config.num_rollouts:
                 raise ValueError(f"env has num_envs={env.num_envs}, config.num_rollouts={config.num_rollouts}")
-            obs_dim, act_dim = _check_env(env, getattr(agent, "config", None))
-            env_k = getattr(getattr(env, "unwrapped", env), "rollout_length", None)
-            hook_k = getattr(patch_hook, "k", None)
-            if env_k is not None and hook_k is not None and env_k != hook_k:  # it would patch other states, or none
-                raise ValueError(f"the value-patch hook is for rollouts of k = {hook_k}, the env's are of k = {env_k}")
+            obs_dim, act_dim = _check_env(env, getattr(agent, "config", None), patch_hook)
         if config.real_ratio > 0 and offline is None:
             raise ValueError("real_ratio > 0 needs offline data")
         # The batch size is the agent's (SACConfig/BCConfig.batch_size) unless given; the two may not disagree.

@@ -64,9 +64,15 @@ def check_output_path(path: str | os.PathLike | None, flag: str) -> None:
     path = Path(path)
     if path.is_dir():
         raise ValueError(f"{flag} {path} is a directory; give a file path")
-    blocking = next((p for p in path.parents if p.exists() and not p.is_dir()), None)
+    blocking = file_in_the_way(path.parent)
     if blocking is not None:
         raise ValueError(f"{flag} {path}: {blocking} is a file, not a directory")
+
+
+def file_in_the_way(directory: str | os.PathLike) -> Path | None:
+    """The existing non-directory at `directory` or above it, which would stop `mkdir(parents=True)`; else None."""
+    directory = Path(directory)
+    return next((p for p in (directory, *directory.parents) if p.exists() and not p.is_dir()), None)
 
 
 def read_json(path: str | os.PathLike, **load_kwargs):

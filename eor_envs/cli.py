@@ -11,7 +11,6 @@ import math
 import os
 import pickle
 import sys
-from pathlib import Path
 
 # command -> module defining add_parser(subparsers, command); `args.func(args)` runs the command.
 COMMANDS = {
@@ -64,10 +63,11 @@ def nonnegative(text: str) -> float:
 def directory(text: str) -> str:
     """An argparse type for an output directory (`--out`): an existing file there, or above it, is refused up
     front (mkdir would raise a bare FileExistsError after the work began)."""
-    path = Path(text)
+    from .atomic import file_in_the_way
+
     if text == "":
         raise argparse.ArgumentTypeError("is empty; give a directory")
-    blocking = next((p for p in (path, *path.parents) if p.exists() and not p.is_dir()), None)
+    blocking = file_in_the_way(text)
     if blocking is not None:
         raise argparse.ArgumentTypeError(f"{blocking} is a file, not a directory")
     return text

@@ -190,9 +190,9 @@ def _submit(args) -> int:
     if conflict := _spelling_conflict(path, sub):
         _refuse(f"{conflict}; use that spelling with --algorithm")
     atomic_write_json(path, sub, allow_nan=False)
-    build = "eor leaderboard build" + ("" if Path(args.submissions_dir) == SUBMISSIONS_DIR
-                                       else f" --submissions-dir {args.submissions_dir}")
-    print(f"wrote {path}; now run `{build}`")
+    then = "eor leaderboard build" + ("" if Path(args.submissions_dir) == SUBMISSIONS_DIR
+                                      else f" --submissions-dir {args.submissions_dir}")
+    print(f"wrote {path}; now run `{then}`")
     return 0
 
 

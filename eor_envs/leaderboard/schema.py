@@ -179,7 +179,6 @@ def _date(obj: dict, today: dt.date | None) -> None:
         raise SubmissionError("date", f"must be a date YYYY-MM-DD, got {date!r}")
     today = today or dt.datetime.now(dt.timezone.utc).date()
     if not dt.date(2020, 1, 1) <= day <= today + dt.timedelta(days=1):
-        # today in UTC, plus a day: a submitter east of Greenwich may already date it tomorrow in UTC terms
         raise SubmissionError("date", f"must lie between 2020-01-01 and today (UTC, +1 day for time zones), "
                                       f"got {date}")
 
@@ -388,21 +387,16 @@ def load_submission_file(path: Path, strict_reference: bool, require_name: bool 
         raise ValueError(f"{path}: no such file")
     if path.is_symlink() or not path.is_file():
         raise ValueError(f"{path}: submissions must be regular files (no links or folders)")
-    if not require_name:
-        try:
-            return validate_submission(parse_submission(path.read_bytes(), str(path)), strict_reference)
-        except ValueError as err:
-            raise ValueError(f"{path}: {err}") from err
     rule = "file name must match <track>__<dataset>__<algorithm>.json in [a-z0-9-]"
-    if not path.name.endswith(".json"):
+    if require_name and not path.name.endswith(".json"):
         raise ValueError(f"{path}: {rule}")
     # a draft's name is often wrong while its content is what needs fixing: the content is checked either way and
     # a wrong name is reported with it, not instead of it
-    bad_name = "" if FILE_NAME.fullmatch(path.name) else f"{rule}; "
+    bad_name = "" if not require_name or FILE_NAME.fullmatch(path.name) else f"{rule}; "
     try:
         sub = validate_submission(parse_submission(path.read_bytes(), str(path)), strict_reference)
     except ValueError as err:
         raise ValueError(f"{path}: {bad_name}{'and its content: ' if bad_name else ''}{err}") from err
-    if file_name(sub) != path.name:
+    if require_name and file_name(sub) != path.name:
         raise ValueError(f"{path}: {bad_name}its content names the file {file_name(sub)!r}; rename it")
     return sub
