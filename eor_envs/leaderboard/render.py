@@ -149,7 +149,10 @@ def build_markdown(subs: list[dict], paper_reference: dict, source: str | Path =
              "episodes, with the seed count n. Rows are datasets, columns algorithms (ordered by IQM). "
              f"IQM is the interquartile mean of all (dataset, seed) scores of an algorithm in a track, with a "
              f"95% stratified bootstrap confidence interval ({BOOTSTRAP_REPS} resamples, datasets as strata, "
-             f"seed {BOOTSTRAP_SEED}). Budget: training gradient steps, rollouts collected and dynamics used.",
+             f"seed {BOOTSTRAP_SEED}). With fewer than 4 scores the IQM trims nothing (it is their mean), and a "
+             "single seed's interval has zero width: read a column's n before its rank. A track's columns may "
+             "differ in setting (e.g. the grid world's k = 5 and k = 10, in the names' brackets) and in budget. "
+             "Budget: training gradient steps, rollouts collected and dynamics used.",
              ""]
     for track in TRACKS:
         lines += _track_section(track, [s for s in subs if s["track"] == track])
