@@ -20,6 +20,11 @@ def seed_scores(sub: dict) -> np.ndarray:
     return np.asarray(sub["normalized_scores"], dtype=np.float64).mean(axis=1)
 
 
+# A column ranks among the others only with at least this many seeds in each of its cells. One seed's
+# bootstrap interval has zero width and two seeds' is little better, so a lucky single run would otherwise
+# head the table (the point of Agarwal et al. 2021 on few-run estimates); such columns follow, marked.
+MIN_RANKED_SEEDS = 3
+
 TASK_ORDER = ("gridworld", "halfcheetah", "hopper", "walker2d")
 QUALITY_ORDER = ("random", "medium", "mixed", "medexp")
 
@@ -62,7 +67,8 @@ def _track_section(track: str, subs: list[dict]) -> list[str]:
     datasets = sorted({s["dataset_id"] for s in subs}, key=_row_key)
     by_algo = {a: [s for s in subs if s["algorithm"] == a] for a in {s["algorithm"] for s in subs}}
     stats = {a: iqm(np.concatenate([seed_scores(s) for s in ss])) for a, ss in by_algo.items()}
-    algos = sorted(by_algo, key=lambda a: (-float(stats[a]), a.lower(), a))
+    unranked = {a for a, ss in by_algo.items() if min(len(s["seeds"]) for s in ss) < MIN_RANKED_SEEDS}
+    algos = sorted(by_algo, key=lambda a: (a in unranked, -float(stats[a]), a.lower(), a))
     rows = []
     for d in datasets:
         row = ["mu0 (no dataset)" if d is None else d]
@@ -78,7 +84,8 @@ def _track_section(track: str, subs: list[dict]) -> list[str]:
     for a in algos:
         lo, hi = stratified_bootstrap_ci([seed_scores(s) for s in by_algo[a]])
         cover = "" if len(by_algo[a]) == len(datasets) else f", {len(by_algo[a])}/{len(datasets)} datasets"
-        iqm_row.append(f"**{float(stats[a]):.1f}** [{lo:.1f}, {hi:.1f}]{cover}")
+        unrank = f", unranked: n < {MIN_RANKED_SEEDS}" if a in unranked else ""
+        iqm_row.append(f"**{float(stats[a]):.1f}** [{lo:.1f}, {hi:.1f}]{cover}{unrank}")
         budget_row.append(_budget(by_algo[a]))
     lines += _table(["Dataset", *algos], [*rows, iqm_row, budget_row]) + ["", "<details><summary>Submissions"
                                                                           "</summary>", ""]
@@ -146,11 +153,12 @@ def build_markdown(subs: list[dict], paper_reference: dict, source: str | Path =
              "Scores are normalized returns on the real evaluation env (0 = the reference minimum, 100 = the "
              "reference maximum: grid world random / optimal policy; MuJoCo the dataset's `ref_min_score` / "
              "`ref_max_score`). A cell is mean ± std (population) over seeds of each seed's mean over "
-             "episodes, with the seed count n. Rows are datasets, columns algorithms (ordered by IQM). "
+             "episodes, with the seed count n. Rows are datasets, columns algorithms, ordered by IQM: first those "
+             f"with at least {MIN_RANKED_SEEDS} seeds in every cell, then, marked unranked, those with fewer. "
              f"IQM is the interquartile mean of all (dataset, seed) scores of an algorithm in a track, with a "
              f"95% stratified bootstrap confidence interval ({BOOTSTRAP_REPS} resamples, datasets as strata, "
              f"seed {BOOTSTRAP_SEED}). With fewer than 4 scores the IQM trims nothing (it is their mean), and a "
-             "single seed's interval has zero width: read a column's n before its rank. A track's columns may "
+             "single seed's interval has zero width. A track's columns may "
              "differ in setting (e.g. the grid world's k = 5 and k = 10, in the names' brackets) and in budget. "
              "Budget: training gradient steps, rollouts collected and dynamics used.",
              ""]

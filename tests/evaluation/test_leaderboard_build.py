@@ -216,3 +216,16 @@ def test_a_draft_outside_the_board_is_valid_whatever_its_name(tmp_path, make_sub
     misnamed.write_text(json.dumps(sub))  # on the board, the name is part of the entry
     assert _run("leaderboard", "validate", "--submissions-dir", board, misnamed) == 1
     assert f"its content names the file {file_name(sub)!r}; rename it" in capsys.readouterr().err
+
+
+def test_columns_with_fewer_than_three_seeds_follow_the_ranked_ones(make_submission_dict):
+    """A single lucky seed does not head the table: it follows every column with >= 3 seeds per cell."""
+    ranked = make_submission_dict(algorithm="Steady")  # 3 seeds of the optimal policy
+    ranked["normalized_scores"] = [[50.0] * 4] * 3
+    lucky = make_submission_dict(algorithm="Lucky", seeds=[0], normalized_scores=[[99.0] * 4])
+    text = build_markdown([lucky, ranked], load_paper_reference(PAPER))
+    assert "| Dataset | Steady | Lucky |" in text
+    assert "**50.0** [50.0, 50.0] |" in text and "**99.0** [99.0, 99.0], unranked: n < 3 |" in text
+    # with a third seed it ranks, and heads the table on its score
+    lucky.update(seeds=[0, 1, 2], normalized_scores=[[99.0] * 4] * 3)
+    assert "| Dataset | Lucky | Steady |" in build_markdown([lucky, ranked], load_paper_reference(PAPER))
