@@ -130,7 +130,10 @@ class GridRunSpec:
     @property
     def label(self) -> str:
         base = {"sac": "SAC", "oracle": "SAC-OraclePatch", "ravl": f"RAVL (N={self.num_critics}, eta={self.eta:g})"}
-        return f"{base[self.agent]} [k={self.k}]"
+        label = base[self.agent]
+        if self.agent != "ravl" and (self.num_critics, self.eta) != (2, 0):  # not table 8's SAC: say so
+            label += f" (N={self.num_critics}, eta={self.eta:g})"
+        return f"{label} [k={self.k}]"
 
 
 # The field defaults are the study's defaults: a run away from them gets a name tag (`variant_tags`).

@@ -93,6 +93,14 @@ def test_the_paper_group_runs_are_runs_of_preset_paper():
     assert paper and set(paper) <= preset
 
 
+def test_labels_name_an_ensemble_away_from_table_8s_two_critics():
+    assert GridRunSpec(agent="oracle", k=10).label == "SAC-OraclePatch [k=10]"
+    assert GridRunSpec(agent="oracle", k=10, num_critics=3).label == "SAC-OraclePatch (N=3, eta=0) [k=10]"
+    assert GridRunSpec(agent="sac", k=5, num_critics=2, eta=0.5).label == "SAC (N=2, eta=0.5) [k=5]"
+    assert GridRunSpec(agent="ravl", k=5, num_critics=10, eta=1).label == "RAVL (N=10, eta=1) [k=5]"
+    assert all(s.label.startswith(("SAC [", "SAC-OraclePatch [", "RAVL (")) for _, s in study_specs())
+
+
 def test_manual_grad_runs_are_named_and_configured_apart():
     from agents.gridworld import sac_config_for
 
