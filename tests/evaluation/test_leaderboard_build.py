@@ -220,7 +220,7 @@ def test_a_draft_outside_the_board_is_valid_whatever_its_name(tmp_path, make_sub
 
 def test_columns_with_fewer_than_three_seeds_follow_the_ranked_ones(make_submission_dict):
     """A single lucky seed does not head the table: it follows every column with >= 3 seeds per cell."""
-    ranked = make_submission_dict(algorithm="Steady")  # 3 seeds of the optimal policy
+    ranked = make_submission_dict(algorithm="Steady")  # 3 seeds, each set to score 50 below
     ranked["normalized_scores"] = [[50.0] * 4] * 3
     lucky = make_submission_dict(algorithm="Lucky", seeds=[0], normalized_scores=[[99.0] * 4])
     text = build_markdown([lucky, ranked], load_paper_reference(PAPER))
