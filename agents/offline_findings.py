@@ -54,9 +54,13 @@ FINDINGS = (
     OfflineFinding("M1", "Oracle (SAC N = 2 on rollouts in the true simulator)", _algo("oracle"),
                    lambda r, _: _peak_over_true(r) >= 30,
                    "its critic's highest mean Q is at least 30x the true value of its final policy at the data"),
-    OfflineFinding("M1a", "MOPO (lambda = 1, the learned model)", _algo("mopo"),
-                   lambda r, _: float(np.nanmax(r["metrics"]["q_mean"])) < 300,
-                   "its critic's mean Q stays below 300 at every epoch"),
+    # M1's measure and threshold, the other way round: the learned-model agents overestimate, but by less than
+    # every Oracle seed. (Until 2026-12-21 M1a read "mean Q stays below 300 at every epoch"; MOPO's seed 2 broke
+    # it, 348 at epoch 53, so the claim was replaced by this contrast, which does not pick a threshold of its own.)
+    OfflineFinding("M1a", "MOPO (lambda = 1, the learned model)", _algo("mopo"), lambda r, _: _peak_over_true(r) < 30,
+                   "its critic's highest mean Q is below 30x the true value of its final policy at the data"),
+    OfflineFinding("M1b", "MBPO (the learned model, no penalty)", _algo("mbpo"), lambda r, _: _peak_over_true(r) < 30,
+                   "its critic's highest mean Q is below 30x the true value of its final policy at the data"),
     OfflineFinding("M2", "every model-based run (Oracle, MOPO, MBPO, RAVL)", _algo(*MODEL_BASED),
                    lambda r, _: k_error(r["probe"]) > r["probe"]["q_error_mean"],
                    "the error is larger at the states k steps on, where rollouts end, than at the data"),

@@ -116,7 +116,8 @@ def test_findings_count_the_archived_runs_and_a_claim_needs_a_run(runs, tmp_path
     probe = json.loads((dst / oracle.name / "probe.json").read_text())
     counts = {c["finding"].key: c for c in finding_counts(dst)}
     assert set(counts) == {f.key for f in FINDINGS}
-    assert {k: c["n"] for k, c in counts.items()} == {k: 0 if k == "M1a" else 1 for k in counts}  # MOPO, BC: none
+    # the fixture archives an Oracle run and a BC run: no MOPO or MBPO run for M1a and M1b
+    assert {k: c["n"] for k, c in counts.items()} == {k: 0 if k in ("M1a", "M1b") else 1 for k in counts}
     want = probe["q_err_edge"] > probe["q_err_other"]
     assert counts["M3"]["passed"] == int(want) and counts["M3"]["holds"] == want
     from agents.gridworld_plots import read_metrics
