@@ -132,10 +132,10 @@ def test_the_leaderboard_submissions_agree_with_the_offline_archive():
 
     compared, problems = offline_submission_checks(REPO / "results/offline", REPO / "leaderboard/submissions")
     assert not problems
-    assert compared >= 6  # Oracle s0, s1, MOPO s0 and BC's 3 seeds each have a submission
+    assert compared >= 13  # Oracle, MOPO, MBPO and BC: seeds 0-2 each; RAVL: seed 0
     # the 20-epoch runs, kept apart: their names are the 70-epoch runs' (a run's name has no epoch count)
     compared, problems = offline_submission_checks(REPO / "results/offline_20", REPO / "leaderboard/submissions")
-    assert not problems and compared >= 4  # Oracle, MOPO, MBPO, RAVL: seed 0 each
+    assert not problems and compared >= 10  # Oracle, MOPO, MBPO: seeds 0-2 each; RAVL: seed 0
     compared, problems = offline_submission_checks(REPO / "results/offline_50", REPO / "leaderboard/submissions")
     assert not problems and compared >= 2  # MBPO's 50-epoch seeds 0 and 1
 
