@@ -27,6 +27,11 @@ class OfflineFinding:
     says: str  # what the README says of every matching run
 
 
+# M1's line between an Oracle critic that diverged and one that merely overestimates (its peak mean Q over the
+# true value of its final policy at the data); M1a and M1b use the same line the other way round
+DIVERGED = 30
+
+
 def _algo(*algos: str) -> Callable[[dict], bool]:
     return lambda run: run["spec"]["algo"] in algos
 
@@ -34,6 +39,15 @@ def _algo(*algos: str) -> Callable[[dict], bool]:
 def _peak_over_true(run: dict) -> float:
     """The critic's highest mean Q over training over the true value of the final policy at the data."""
     return float(np.nanmax(run["metrics"]["q_mean"])) / run["probe"]["true_value_mean"]
+
+
+_OF_TRUE = "the true value of its final policy at the data"
+
+
+def _below_diverged(key: str, runs: str, algo: str) -> OfflineFinding:
+    """M1's measure the other way round, for one agent: every run's peak stays below the Oracle's line."""
+    return OfflineFinding(key, runs, _algo(algo), lambda r, _: _peak_over_true(r) < DIVERGED,
+                          f"its critic's highest mean Q is below {DIVERGED}x {_OF_TRUE}")
 
 
 def _most(counts: tuple[int, int]) -> bool:
@@ -52,15 +66,13 @@ def _bc_score(runs: list[dict]) -> float:
 
 FINDINGS = (
     OfflineFinding("M1", "Oracle (SAC N = 2 on rollouts in the true simulator)", _algo("oracle"),
-                   lambda r, _: _peak_over_true(r) >= 30,
-                   "its critic's highest mean Q is at least 30x the true value of its final policy at the data"),
+                   lambda r, _: _peak_over_true(r) >= DIVERGED,
+                   f"its critic's highest mean Q is at least {DIVERGED}x {_OF_TRUE}"),
     # M1's measure and threshold, the other way round: the learned-model agents overestimate, but by less than
     # every Oracle seed. (Until 2026-12-21 M1a read "mean Q stays below 300 at every epoch"; MOPO's seed 2 broke
     # it, 348 at epoch 53, so the claim was replaced by this contrast, which does not pick a threshold of its own.)
-    OfflineFinding("M1a", "MOPO (lambda = 1, the learned model)", _algo("mopo"), lambda r, _: _peak_over_true(r) < 30,
-                   "its critic's highest mean Q is below 30x the true value of its final policy at the data"),
-    OfflineFinding("M1b", "MBPO (the learned model, no penalty)", _algo("mbpo"), lambda r, _: _peak_over_true(r) < 30,
-                   "its critic's highest mean Q is below 30x the true value of its final policy at the data"),
+    _below_diverged("M1a", "MOPO (lambda = 1, the learned model)", "mopo"),
+    _below_diverged("M1b", "MBPO (the learned model, no penalty)", "mbpo"),
     OfflineFinding("M2", "every model-based run (Oracle, MOPO, MBPO, RAVL)", _algo(*MODEL_BASED),
                    lambda r, _: k_error(r["probe"]) > r["probe"]["q_error_mean"],
                    "the error is larger at the states k steps on, where rollouts end, than at the data"),
