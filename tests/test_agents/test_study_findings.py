@@ -105,6 +105,19 @@ def test_every_readme_mujoco_claim_holds_over_the_offline_archive():
     assert not broken, f"README MuJoCo claims no longer backed by results/offline: {broken}"
 
 
+def test_ravl_has_the_smallest_error_and_mean_q_of_the_20_epoch_archive():
+    """README and docs/offline.md: at 20 epochs RAVL's 3 seeds overestimate least at the data, and end with the
+    lowest mean Q, of every run in results/offline_20 (the 2-critic Oracle, MOPO and MBPO)."""
+    from agents.offline_archive import archived_runs
+
+    runs = archived_runs(REPO / "results/offline_20")
+    ravl = [r for r in runs if r["spec"]["algo"] == "ravl"]
+    others = [r for r in runs if r["spec"]["algo"] != "ravl"]
+    assert len(ravl) >= 3 and len(others) >= 9
+    assert max(r["probe"]["q_error_mean"] for r in ravl) < min(r["probe"]["q_error_mean"] for r in others)
+    assert max(r["metrics"]["q_mean"][-1] for r in ravl) < min(r["metrics"]["q_mean"][-1] for r in others)
+
+
 def test_the_table_counts_the_study_runs_archived(tmp_path):
     """The line under the table: finished study runs (history.pt and every epoch) of the study's list."""
     from agents.gridworld_study import study_specs
@@ -135,7 +148,7 @@ def test_the_leaderboard_submissions_agree_with_the_offline_archive():
     assert compared >= 13  # Oracle, MOPO, MBPO and BC: seeds 0-2 each; RAVL: seed 0
     # the 20-epoch runs, kept apart: their names are the 70-epoch runs' (a run's name has no epoch count)
     compared, problems = offline_submission_checks(REPO / "results/offline_20", REPO / "leaderboard/submissions")
-    assert not problems and compared >= 10  # Oracle, MOPO, MBPO: seeds 0-2 each; RAVL: seed 0
+    assert not problems and compared >= 12  # Oracle, MOPO, MBPO, RAVL: seeds 0-2 each
     compared, problems = offline_submission_checks(REPO / "results/offline_50", REPO / "leaderboard/submissions")
     assert not problems and compared >= 2  # MBPO's 50-epoch seeds 0 and 1
 
