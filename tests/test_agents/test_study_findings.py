@@ -150,7 +150,7 @@ def test_the_leaderboard_submissions_agree_with_the_offline_archive():
     compared, problems = offline_submission_checks(REPO / "results/offline_20", REPO / "leaderboard/submissions")
     assert not problems and compared >= 12  # Oracle, MOPO, MBPO, RAVL: seeds 0-2 each
     compared, problems = offline_submission_checks(REPO / "results/offline_50", REPO / "leaderboard/submissions")
-    assert not problems and compared >= 2  # MBPO's 50-epoch seeds 0 and 1
+    assert not problems and compared >= 3  # MBPO's 50-epoch seeds 0-2
 
 
 def test_the_grid_world_submissions_are_reproduced_by_the_archive():
