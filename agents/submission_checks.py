@@ -34,7 +34,7 @@ def _agent(algorithm: str) -> str:
 def offline_submission_checks(archive: str | Path = OFFLINE_ARCHIVE, submissions_dir: str | Path = SUBMISSIONS
                               ) -> tuple[int, list[str]]:
     """(pairs compared, one message per disagreement) of the MuJoCo archive and the leaderboard."""
-    from eor_envs.leaderboard.schema import load_submissions
+    from eor_envs.leaderboard.files import load_submissions
 
     from .offline_archive import archived_runs
 
@@ -114,7 +114,7 @@ def gridworld_submission_checks(archive: str | Path = GRID_ARCHIVE, submissions_
     """(seeds compared, one message per problem) of the grid-world leaderboard and the archive's
     submission_sources.json, which names the run of each seed of each grid-world submission."""
     from eor_envs.atomic import read_json
-    from eor_envs.leaderboard.schema import file_name, load_submissions
+    from eor_envs.leaderboard.files import file_name, load_submissions
 
     archive = Path(archive)
     sources_path = archive / SOURCES

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from ..atomic import atomic_write_json, atomic_write_text, check_output_path
 from ..evaluation import eval_env_for_dataset
+from .files import file_name, load_submission_file, load_submissions, spelling_conflicts, submission_paths
 from .render import build_markdown, load_paper_reference, seed_scores
 from .schema import (
     MAX_FILE_BYTES,
@@ -25,12 +26,7 @@ from .schema import (
     SCHEMA_VERSION,
     TRACKS,
     SubmissionError,
-    file_name,
-    load_submission_file,
-    load_submissions,
     parse_submission,
-    spelling_conflicts,
-    submission_paths,
     trusted_reference,
     validate_submission,
 )

@@ -11,7 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .schema import TRACKS, _no_constants, _num, file_name
+from .files import file_name
+from .schema import TRACKS, _no_constants, _num
 from .stats import BOOTSTRAP_REPS, BOOTSTRAP_SEED, iqm, stratified_bootstrap_ci
 
 

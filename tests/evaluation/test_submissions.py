@@ -18,7 +18,7 @@ from eor_envs.leaderboard import (
     parse_submission,
     validate_submission,
 )
-from eor_envs.leaderboard.schema import load_submission_file
+from eor_envs.leaderboard.files import load_submission_file
 
 
 def _set(sub, path, value):
