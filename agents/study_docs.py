@@ -15,7 +15,7 @@ exits 1 (a test runs it, so an archive change without its doc change fails CI). 
 - `--verdicts --grid`: the k = 10 sweep as N x eta matrices (grid_tables);
 - `--verdicts --findings`: the README's findings counted, each claim checked (agents.study_findings);
 - `--verdicts --compare A B`: two settings side by side (compare_table; A, B shell patterns, quoted as in a shell);
-- `--summarize GROUP`: that study group's table of `--summarize` (agents.reproduce.summarize);
+- `--summarize GROUP`: that study group's table of `--summarize` (agents.gridworld_report.summarize);
 - `eor train --summarize [--findings] [--archive-dir DIR]`: the offline (MuJoCo) archive, results/offline/ by
   default, as `eor train --summarize` prints it (agents.offline_archive.offline_table; docs/offline.md), or the
   README's MuJoCo findings checked over it (agents.offline_findings).
@@ -64,7 +64,7 @@ def blocks(text: str) -> list[tuple[str, int, int]]:
 def render(source: str, archive: Path, memo: dict | None = None) -> str:
     """The text that fills a block with this source, from the runs under `archive`; `memo` keeps the
     `--summarize` output (~8 s over the archive) for the other blocks of one refresh."""
-    from .reproduce import summarize
+    from .gridworld_report import summarize
     from .study_findings import findings_table
     from .study_verdicts import compare_table, grid_tables, verdict_table
 

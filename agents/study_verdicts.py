@@ -15,7 +15,7 @@ its epochs column says so):
   OVERESTIMATE_BY at the buffer's next states (those that are not edge-of-reach; edge-of-reach ones when
   there are no others): an edge-seeking critic at 70 where every true value is 0 is counted though it
   stayed under the bound. The true value is of rewards alone, while a soft critic also sums the entropy
-  bonus (`agents.reproduce.overestimates`): that allowance, from the last epoch's alpha and policy entropy,
+  bonus (`agents.gridworld_report.overestimates`): that allowance, from the last epoch's alpha and policy entropy,
   is added to the margin, so a fixed-alpha run is not called overestimating for its entropy plateau;
 - both: learned, bounded and not overestimating.
 
@@ -37,7 +37,7 @@ import numpy as np
 from eor_envs.gridworld.core import GridWorldParams
 
 from .gridworld import GridRunSpec
-from .reproduce import LEARNED_SCORE, OVERESTIMATE_BY, overestimates, run_label
+from .gridworld_report import LEARNED_SCORE, OVERESTIMATE_BY, overestimates, run_label
 
 GAMMA = GridWorldParams().gamma
 BOUND = 1.0 / (1.0 - GAMMA)  # 100: rewards lie in (0, 1]

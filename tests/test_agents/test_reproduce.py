@@ -111,7 +111,7 @@ def test_gradient_coherence_is_one_for_identical_critics_and_zero_for_opposed_on
 
 def test_archive_keeps_what_summarize_and_evaluate_need_without_the_checkpoint(tmp_path, capsys):
     from agents.gridworld import GridRunSpec, run_gridworld
-    from agents.reproduce import summarize
+    from agents.gridworld_report import summarize
 
     runs, archive = tmp_path / "runs", tmp_path / "results"
     run = run_gridworld(GridRunSpec(epochs=1, num_rollouts=32, updates_per_epoch=2, diag_every=1), runs)
@@ -161,7 +161,7 @@ def _row(agent: str, score: float, q: float, err_edge: float, err_other: float, 
 
 
 def test_plain_words_judge_overestimation_against_the_true_values_not_only_the_bound():
-    from agents.reproduce import plain_words
+    from agents.gridworld_report import plain_words
 
     # This AVX2 host's demo SAC: edge-seeking at mean Q 68 where every true value is ~0 (below the bound 100).
     text = plain_words([_row("SAC", -0.1, 68.4, 70.7, 68.8), _row("Patch", -0.1, 3.2, 13.4, 3.2),
@@ -374,7 +374,7 @@ def test_archiving_never_replaces_a_finished_copy_by_a_restarted_run_and_swaps_w
 
 
 def test_a_negative_entropy_lowers_the_allowance_below_the_rewards_only_value():
-    from agents.reproduce import overestimates
+    from agents.gridworld_report import overestimates
 
     # alpha 0.25, entropy -2.4: the soft value lies ~59 below the rewards-only one, so a critic 9 above the latter
     # is ~68 above its own target (ravl_k5_N3_eta10_w64_..._s1 in the archive); with H = +1.36 the same 9 is not
