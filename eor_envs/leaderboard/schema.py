@@ -41,7 +41,7 @@ MAX_TOTAL_EPISODES = 100_000  # seeds x episodes: two lists of ~24-byte numbers 
 SCORE_TOLERANCE = 1e-6  # recomputed normalized scores must agree to this (absolute) precision
 TEXT = re.compile(r"[A-Za-z0-9 .,:;_+=/()@#~-]{1,200}")  # nothing that can break a markdown table
 ALGORITHM = re.compile(r"[A-Za-z0-9][A-Za-z0-9 ._+=,()\[\]-]{0,63}")
-VERSION = re.compile(r"[0-9]+\.[0-9]+\.[0-9]+([.+-][A-Za-z0-9.+-]*)?")
+VERSION = re.compile(r"([0-9]+)\.([0-9]+)\.([0-9]+)([.+-][A-Za-z0-9.+-]*)?")
 TOP_FIELDS = ("schema_version", "algorithm", "code_version", "track", "dataset_id", "eval_env_id", "episodes",
               "num_envs", "seeds", "returns", "reference_scores", "normalized_scores", "training_budget",
               "hardware", "date", "eor_version")
@@ -180,6 +180,22 @@ def _date(obj: dict, today: dt.date | None) -> None:
                                       f"got {date}")
 
 
+def _release(version: str) -> tuple[int, int, int]:
+    major, minor, patch = VERSION.match(version).group(1, 2, 3)
+    return int(major), int(minor), int(patch)
+
+
+def _eor_version(obj: dict) -> None:
+    """A version like 0.1.0, and not a later release than the eor checking it: results from a newer eor may
+    come from environments or scoring this one does not know, so they are checked by that eor or a later one."""
+    from .. import __version__  # here, not at the top: eor_envs imports this package while it loads
+
+    version = _str(obj["eor_version"], "eor_version", VERSION, "a version like 0.1.0")
+    if _release(version) > _release(__version__):
+        raise SubmissionError("eor_version", f"{version} is newer than this eor ({__version__}); check the "
+                                             f"submission with eor {version} or later")
+
+
 def _where(obj: dict) -> tuple[str, str | None, str]:
     """(track, dataset_id, eval_env_id), consistent with one another."""
     track = obj["track"]
@@ -301,11 +317,11 @@ def submission_problems(obj: dict, strict_reference: bool = True, today: dt.date
     attempt(version, needs=("schema_version",))
     attempt(_algorithm, needs=("algorithm",))
     for key, pattern, what in (("code_version", TEXT, "1-200 characters of [A-Za-z0-9 .,:;_+=/()@#~-]"),
-                               ("hardware", TEXT, "1-200 characters of [A-Za-z0-9 .,:;_+=/()@#~-]"),
-                               ("eor_version", VERSION, "a version like 0.1.0")):
+                               ("hardware", TEXT, "1-200 characters of [A-Za-z0-9 .,:;_+=/()@#~-]")):
         attempt(lambda o, k=key, p=pattern, w=what: _str(o[k], k, p, w), needs=(key,))
     track, dataset, env_id = attempt(_where, needs=("track", "dataset_id", "eval_env_id")) or (None, None, None)
     episodes = attempt(lambda o: _int(o["episodes"], "episodes", 1, MAX_EPISODES), needs=("episodes",))
+    attempt(_eor_version, needs=("eor_version",))
     attempt(lambda o: _int(o["num_envs"], "num_envs", 1, episodes), needs=("num_envs",), after=(episodes,))
     seeds = attempt(_seeds, needs=("seeds",))
     n_seeds = None if seeds is None else len(seeds)

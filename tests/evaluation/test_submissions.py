@@ -65,6 +65,7 @@ BAD = [
     ("date in the future", ("date",), "2999-01-01", "date", "between 2020-01-01 and today"),
     ("wrong schema version", ("schema_version",), 2, "schema_version", "must be 1"),
     ("bad eor version", ("eor_version",), "latest", "eor_version", "a version like"),
+    ("an eor release newer than this one", ("eor_version",), "0.99.0", "eor_version", "is newer than this eor"),
     ("num_envs above episodes", ("num_envs",), 5, "num_envs", "must be in [1, 4]"),
     ("budget not an object", ("training_budget",), [1, 2], "training_budget", "must be an object"),
     ("too many gradient steps", ("training_budget", "gradient_steps"), 10**13, "training_budget.gradient_steps",
