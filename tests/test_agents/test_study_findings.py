@@ -6,6 +6,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from agents.study_docs import blocks, refresh
@@ -118,6 +119,26 @@ def test_ravl_has_the_smallest_error_and_mean_q_of_the_20_epoch_archive():
     assert max(r["metrics"]["q_mean"][-1] for r in ravl) < min(r["metrics"]["q_mean"][-1] for r in others)
 
 
+def test_ravl_has_the_smallest_error_and_mean_q_of_the_long_runs():
+    """README and docs/offline.md: RAVL's 3 seeds at 60 epochs overestimate least at the data of every
+    model-based run in results/offline (the 2-critic runs have 70 epochs), and their mean Q at epoch 60 is below
+    every 2-critic run's at that same epoch."""
+    from agents.offline_archive import archived_runs
+
+    runs = [r for r in archived_runs(REPO / "results/offline") if r["spec"]["algo"] != "bc"]
+    ravl = [r for r in runs if r["spec"]["algo"] == "ravl"]
+    others = [r for r in runs if r["spec"]["algo"] != "ravl"]
+    assert len(ravl) >= 3 and len(others) >= 9
+
+    def q_at(run, epoch):
+        (at,) = np.flatnonzero(run["metrics"]["epoch"] == epoch)
+        return run["metrics"]["q_mean"][at]
+
+    assert {r["spec"]["epochs"] for r in ravl} == {60}
+    assert max(r["probe"]["q_error_mean"] for r in ravl) < min(r["probe"]["q_error_mean"] for r in others)
+    assert max(q_at(r, 60) for r in ravl) < min(q_at(r, 60) for r in others)
+
+
 def test_the_table_counts_the_study_runs_archived(tmp_path):
     """The line under the table: finished study runs (history.pt and every epoch) of the study's list."""
     from agents.gridworld_study import study_specs
@@ -145,7 +166,7 @@ def test_the_leaderboard_submissions_agree_with_the_offline_archive():
 
     compared, problems = offline_submission_checks(REPO / "results/offline", REPO / "leaderboard/submissions")
     assert not problems
-    assert compared >= 13  # Oracle, MOPO, MBPO and BC: seeds 0-2 each; RAVL: seed 0
+    assert compared >= 15  # Oracle, MOPO, MBPO, RAVL and BC: seeds 0-2 each
     # the 20-epoch runs, kept apart: their names are the 70-epoch runs' (a run's name has no epoch count)
     compared, problems = offline_submission_checks(REPO / "results/offline_20", REPO / "leaderboard/submissions")
     assert not problems and compared >= 12  # Oracle, MOPO, MBPO, RAVL: seeds 0-2 each
