@@ -319,9 +319,9 @@ def submission_problems(obj: dict, strict_reference: bool = True, today: dt.date
     for key, pattern, what in (("code_version", TEXT, "1-200 characters of [A-Za-z0-9 .,:;_+=/()@#~-]"),
                                ("hardware", TEXT, "1-200 characters of [A-Za-z0-9 .,:;_+=/()@#~-]")):
         attempt(lambda o, k=key, p=pattern, w=what: _str(o[k], k, p, w), needs=(key,))
+    attempt(_eor_version, needs=("eor_version",))
     track, dataset, env_id = attempt(_where, needs=("track", "dataset_id", "eval_env_id")) or (None, None, None)
     episodes = attempt(lambda o: _int(o["episodes"], "episodes", 1, MAX_EPISODES), needs=("episodes",))
-    attempt(_eor_version, needs=("eor_version",))
     attempt(lambda o: _int(o["num_envs"], "num_envs", 1, episodes), needs=("num_envs",), after=(episodes,))
     seeds = attempt(_seeds, needs=("seeds",))
     n_seeds = None if seeds is None else len(seeds)

@@ -106,26 +106,14 @@ def test_every_readme_mujoco_claim_holds_over_the_offline_archive():
     assert not broken, f"README MuJoCo claims no longer backed by results/offline: {broken}"
 
 
-def test_ravl_has_the_smallest_error_and_mean_q_of_the_20_epoch_archive():
-    """README and docs/offline.md: at 20 epochs RAVL's 3 seeds overestimate least at the data, and end with the
-    lowest mean Q, of every run in results/offline_20 (the 2-critic Oracle, MOPO and MBPO)."""
+@pytest.mark.parametrize("archive, epochs", [("results/offline_20", 20), ("results/offline", 60)])
+def test_ravl_has_the_smallest_error_and_mean_q_of_its_archive(archive, epochs):
+    """README and docs/offline.md: RAVL's 3 seeds overestimate least at the data of every model-based run of the
+    archive (20 epochs; at 60 RAVL's runs end, the 2-critic Oracle, MOPO and MBPO runs train to 70), and their
+    mean Q at RAVL's last epoch is below every 2-critic run's at that same epoch."""
     from agents.offline_archive import archived_runs
 
-    runs = archived_runs(REPO / "results/offline_20")
-    ravl = [r for r in runs if r["spec"]["algo"] == "ravl"]
-    others = [r for r in runs if r["spec"]["algo"] != "ravl"]
-    assert len(ravl) >= 3 and len(others) >= 9
-    assert max(r["probe"]["q_error_mean"] for r in ravl) < min(r["probe"]["q_error_mean"] for r in others)
-    assert max(r["metrics"]["q_mean"][-1] for r in ravl) < min(r["metrics"]["q_mean"][-1] for r in others)
-
-
-def test_ravl_has_the_smallest_error_and_mean_q_of_the_long_runs():
-    """README and docs/offline.md: RAVL's 3 seeds at 60 epochs overestimate least at the data of every
-    model-based run in results/offline (the 2-critic runs have 70 epochs), and their mean Q at epoch 60 is below
-    every 2-critic run's at that same epoch."""
-    from agents.offline_archive import archived_runs
-
-    runs = [r for r in archived_runs(REPO / "results/offline") if r["spec"]["algo"] != "bc"]
+    runs = [r for r in archived_runs(REPO / archive) if r["spec"]["algo"] != "bc"]
     ravl = [r for r in runs if r["spec"]["algo"] == "ravl"]
     others = [r for r in runs if r["spec"]["algo"] != "ravl"]
     assert len(ravl) >= 3 and len(others) >= 9
@@ -134,9 +122,9 @@ def test_ravl_has_the_smallest_error_and_mean_q_of_the_long_runs():
         (at,) = np.flatnonzero(run["metrics"]["epoch"] == epoch)
         return run["metrics"]["q_mean"][at]
 
-    assert {r["spec"]["epochs"] for r in ravl} == {60}
+    assert {r["spec"]["epochs"] for r in ravl} == {epochs}
     assert max(r["probe"]["q_error_mean"] for r in ravl) < min(r["probe"]["q_error_mean"] for r in others)
-    assert max(q_at(r, 60) for r in ravl) < min(q_at(r, 60) for r in others)
+    assert max(q_at(r, epochs) for r in ravl) < min(q_at(r, epochs) for r in others)
 
 
 def test_the_table_counts_the_study_runs_archived(tmp_path):
