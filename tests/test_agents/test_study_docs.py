@@ -143,7 +143,8 @@ def test_the_offline_pages_archive_table_matches_results_offline(monkeypatch):
     doc = REPO / "docs" / "offline.md"
     assert [source for source, _, _ in blocks(doc.read_text())] == [
         "eor train --summarize", "eor train --summarize --archive-dir results/offline_20",
-        "eor train --summarize --archive-dir results/offline_50"]
+        "eor train --summarize --archive-dir results/offline_50",
+        "eor train --summarize --archive-dir results/offline_70"]
     assert refresh(doc, ARCHIVE, check=True) == ([], 0), "run `make study-docs` after `eor train --archive`"
 
 

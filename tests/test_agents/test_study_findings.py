@@ -106,17 +106,19 @@ def test_every_readme_mujoco_claim_holds_over_the_offline_archive():
     assert not broken, f"README MuJoCo claims no longer backed by results/offline: {broken}"
 
 
-@pytest.mark.parametrize("archive, epochs", [("results/offline_20", 20), ("results/offline", 60)])
-def test_ravl_has_the_smallest_error_and_mean_q_of_its_archive(archive, epochs):
-    """README and docs/offline.md: RAVL's 3 seeds overestimate least at the data of every model-based run of the
-    archive (20 epochs; at 60 RAVL's runs end, the 2-critic Oracle, MOPO and MBPO runs train to 70), and their
-    mean Q at RAVL's last epoch is below every 2-critic run's at that same epoch."""
+@pytest.mark.parametrize("ravl_archive, archive, epochs, seeds", [
+    ("results/offline_20", "results/offline_20", 20, 3), ("results/offline", "results/offline", 60, 3),
+    ("results/offline_70", "results/offline", 70, 2)])
+def test_ravl_has_the_smallest_error_and_mean_q_of_its_archive(ravl_archive, archive, epochs, seeds):
+    """README and docs/offline.md: RAVL's seeds overestimate least at the data of every model-based run of the
+    archive (20 epochs; at 60 RAVL's runs in results/offline end, the 2-critic Oracle, MOPO and MBPO runs there train
+    to 70, RAVL's own 70-epoch runs are in results/offline_70), and their mean Q at RAVL's last epoch is below every
+    2-critic run's at that same epoch."""
     from agents.offline_archive import archived_runs
 
-    runs = [r for r in archived_runs(REPO / archive) if r["spec"]["algo"] != "bc"]
-    ravl = [r for r in runs if r["spec"]["algo"] == "ravl"]
-    others = [r for r in runs if r["spec"]["algo"] != "ravl"]
-    assert len(ravl) >= 3 and len(others) >= 9
+    ravl = [r for r in archived_runs(REPO / ravl_archive) if r["spec"]["algo"] == "ravl"]
+    others = [r for r in archived_runs(REPO / archive) if r["spec"]["algo"] not in ("bc", "ravl")]
+    assert len(ravl) >= seeds and len(others) >= 9
 
     def q_at(run, epoch):
         (at,) = np.flatnonzero(run["metrics"]["epoch"] == epoch)
@@ -160,6 +162,8 @@ def test_the_leaderboard_submissions_agree_with_the_offline_archive():
     assert not problems and compared >= 12  # Oracle, MOPO, MBPO, RAVL: seeds 0-2 each
     compared, problems = offline_submission_checks(REPO / "results/offline_50", REPO / "leaderboard/submissions")
     assert not problems and compared >= 3  # MBPO's 50-epoch seeds 0-2
+    compared, problems = offline_submission_checks(REPO / "results/offline_70", REPO / "leaderboard/submissions")
+    assert not problems and compared >= 2  # RAVL's 70-epoch seeds
 
 
 def test_the_grid_world_submissions_are_reproduced_by_the_archive():
