@@ -218,6 +218,10 @@ class MBPO:
         # a run may be continued to more epochs; its other settings are the run's
         refuse_config_changes("MBPO config", state["config"], self.config,
                               ignore=("epochs", "checkpoint_every", "trajectories_kept"))
+        if int(state["epoch"]) > self.config.epochs:  # else the run would "finish" untouched, its spec saying fewer
+            raise ValueError(f"the checkpoint has trained {int(state['epoch'])} epochs, more than the "
+                             f"{self.config.epochs} asked for: ask for at least {int(state['epoch'])} (a run is "
+                             "extended, never cut back; a shorter run needs a run directory of its own)")
         self.buffer.check_state_dict(state["buffer"])  # every check before anything is loaded: a refusal leaves
         self.agent.load_state_dict(state["agent"])  # this object as it was (the agent checks its config first)
         self.buffer.load_state_dict(state["buffer"])
@@ -242,10 +246,18 @@ class MBPO:
             logger, ckpt = CSVLogger(run_dir / "metrics.csv"), run_dir / "checkpoint.pt"
             if resume and ckpt.is_file():
                 state = load_checkpoint(ckpt, expect="mbpo")
-                self.load_state_dict(state["mbpo"])
+                try:
+                    self.load_state_dict(state["mbpo"])
+                except (KeyError, TypeError, AttributeError, IndexError) as err:  # (its refusals are ValueErrors)
+                    raise ValueError(f"{ckpt} is damaged: it holds no MBPO state ({type(err).__name__}: {err}); "
+                                     "rerun with --no-resume (resume=False) to start the run over") from err
                 if extra_state is not None:
                     extra_state.clear()
                     extra_state.update(state.get("extra", {}))
+                logged = [int(float(r["epoch"])) for r in logger.rows()]
+                if [e for e in logged if e <= self.epoch] != list(range(1, self.epoch + 1)):
+                    raise ValueError(f"{logger.path} does not log the checkpoint's {self.epoch} epochs (it has "
+                                     f"{len(logged)} rows): restore it, or rerun with --no-resume to start over")
                 logger.resume_from(self.epoch)
             else:  # starting over: the old checkpoint goes too, or a later resume would continue the old run
                 remove_outputs(run_dir, ckpt.name)

@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from eor_envs.atomic import read_json
+from eor_envs.evaluation import MAX_SEED, MAX_SYNC_ENVS
 
 ALGOS = ("ravl", "mopo", "mbpo", "oracle", "edac", "sac-n", "bc")
 MODEL_BASED = ("ravl", "mopo", "mbpo", "oracle")
@@ -103,6 +104,14 @@ class OfflineSpec:
         bad = [f for f in ints if getattr(self, f) < 1] + (["probe_starts"] if self.probe_starts < 0 else [])
         if bad or (self.rollout_length is not None and self.rollout_length < 1):
             raise ValueError(f"must be >= 1 (probe_starts >= 0): {', '.join(bad) or 'rollout_length'}")
+        # Checked here, not at the first evaluation (after eval_every epochs, before any checkpoint, so lost):
+        # every evaluation is reset with the run's seed, on one Hopper-v5 env per episode.
+        integer = isinstance(self.seed, (int, np.integer)) and not isinstance(self.seed, bool)
+        if not integer or not 0 <= self.seed <= MAX_SEED:
+            raise ValueError(f"seed must be an integer in [0, {MAX_SEED}] (evaluate's seeds), got {self.seed!r}")
+        if self.eval_episodes > MAX_SYNC_ENVS:
+            raise ValueError(f"eval_episodes must be <= {MAX_SYNC_ENVS} (one evaluation env each), got "
+                             f"{self.eval_episodes}")
         if self.real_ratio is not None and not 0.0 <= self.real_ratio <= 1.0:
             raise ValueError(f"real_ratio must be in [0, 1], got {self.real_ratio}")
         for name in ("eta", "penalty_coef"):
@@ -117,6 +126,8 @@ class OfflineSpec:
         hp = self.hyperparameters()
         if self.algo == "sac-n" and hp["eta"]:  # its name would file an EDAC run under SAC-N
             raise ValueError(f"sac-n has no diversity term (eta 0); eta {hp['eta']:g} makes it EDAC: use edac")
+        if self.algo == "edac" and not hp["eta"]:  # the same the other way: an SAC-N run filed under EDAC
+            raise ValueError("edac with eta 0 has no diversity term, which makes it SAC-N: use sac-n")
         if hp["eta"] and hp["num_critics"] is not None and hp["num_critics"] < 2:  # before any data is loaded
             raise ValueError(f"{self.algo}'s diversity term (eta {hp['eta']:g}) needs num_critics >= 2, got "
                              f"{hp['num_critics']}")
@@ -199,6 +210,8 @@ def _check_resumable(run_dir: Path, spec: OfflineSpec) -> None:
         return
     try:
         old = read_json(path)
+        if not isinstance(old, dict):
+            raise ValueError(f"it holds a {type(old).__name__}, not a run's spec")
     except (OSError, ValueError) as err:
         raise ValueError(f"{run_dir} has a checkpoint but no readable spec.json ({err}): what it trained is "
                          "unknown; use another --out or --no-resume") from None

@@ -23,7 +23,11 @@ archived runs used them: one update runs critic -> actor -> alpha (SAC's usual o
 actor -> critic, saying the reverse order "gives better results"), so the actor's loss sees this step's critic
 and the target uses the alpha of the previous step; and only CORL's critic head init is kept (hidden biases
 0.1 and near-zero actor heads are not). `update_order="alpha-first"` and `corl_init=True` give CORL's (one
-policy sample serves the alpha and actor losses in either order, where CORL draws two).
+policy sample serves the alpha and actor losses in either order, where CORL draws two). One gap remains under
+`corl_init`: the critic's *first* layer keeps PyTorch's nn.Linear bound 1/sqrt(in) (in = obs + act dims), where
+CORL's VectorizedLinear runs kaiming_uniform_ on each [in, out] weight, whose fan is `out`: 1/sqrt(hidden), 4x
+narrower for Hopper (0.0625 vs 0.27; the later layers agree, hidden = hidden). Kept because the study's 15 archived
+`corl` runs were made this way (docs/gridworld_study.md); matching it exactly means rerunning that group.
 """
 
 from __future__ import annotations
@@ -96,6 +100,9 @@ class SACConfig:
             torch.device(self.device)
         except (RuntimeError, TypeError) as err:
             raise ValueError(f"device must be a torch device such as 'cpu' or 'cuda', got {self.device!r}") from err
+        if torch.device(self.device).type == "cuda" and not torch.cuda.is_available():  # else an AssertionError deep
+            raise ValueError(f"device {self.device!r}: this torch sees no CUDA device (a CPU build, or no GPU); "
+                             "use --device cpu")
         if self.manual_critic_grad and self.autocast_bf16:
             raise ValueError("manual_critic_grad computes in fp32: it cannot be combined with autocast_bf16")
 

@@ -78,12 +78,13 @@ def add_parser(subparsers, command: str) -> None:
 
 
 def _probe(args) -> int:
-    from eor_envs.atomic import atomic_write_json
+    from eor_envs.atomic import atomic_write_json, check_output_path
 
     from .offline_probe import format_probe, probe_run
 
     if args.probe_starts == 0:
         raise SystemExit("--probe: needs --probe-starts >= 1 (0 turns the probe off while training)")
+    check_output_path(args.json, "--json")  # before the probes (minutes each), not at the write after them
     probes = []
     for run_dir in args.probe:
         try:
@@ -137,7 +138,10 @@ def _run(args) -> int:
     if args.archive or args.summarize:
         return _archive(args)
     if args.plot:
+        from eor_envs.atomic import check_output_path
+
         from .offline_plots import plot_runs, probe_table
+        check_output_path(args.figure, "--figure")  # (a path under a file: named, not a FileExistsError)
         try:
             print(f"wrote {plot_runs(args.plot, args.figure)}")
             for run_dir in args.plot:

@@ -12,6 +12,8 @@ import os
 import pickle
 import sys
 
+from .evaluation import MAX_SEED
+
 # command -> module defining add_parser(subparsers, command); `args.func(args)` runs the command.
 COMMANDS = {
     "reproduce": "agents.reproduce_cli",
@@ -24,7 +26,9 @@ COMMANDS = {
 }
 
 
-SEED_MAX = 2**31 - 1  # a seed fits an int32, so every RNG it is passed to (numpy, torch, Gymnasium) takes it
+# A seed fits an int32, so every RNG it is passed to (numpy, torch, Gymnasium) takes it; and it is at most
+# evaluate()'s largest seed, since a training run evaluates with its own seed (a larger one failed only there).
+SEED_MAX = MAX_SEED
 
 
 def count(minimum: int = 1, maximum: int | None = None):

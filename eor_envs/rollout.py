@@ -90,12 +90,12 @@ class ArrayStarts:
     """Start states drawn uniformly, with replacement, from a fixed array (e.g. a dataset's states)."""
 
     def __init__(self, states):
-        states = np.asarray(states)
+        states = real_array(states, "start states", np.float64)  # the envs' float64 states (not complex, bool)
         if states.ndim != 2 or len(states) == 0:
             raise ValueError(f"start states must be a non-empty [n, state_dim] array, got {states.shape}")
-        if not np.issubdtype(states.dtype, np.number) or not np.isfinite(states).all():
+        if not np.isfinite(states).all():
             raise ValueError("start states must be finite numbers")
-        self.states = states.astype(np.float64, copy=False)  # the envs' float64 states, whatever was given
+        self.states = states
 
     def sample(self, rng: np.random.Generator, num: int) -> np.ndarray:
         return self.states[rng.integers(0, len(self.states), size=num)]
@@ -199,16 +199,21 @@ def single_env_error(err: ValueError) -> ValueError:
     return type(err)(msg)
 
 
-def inner_np_random(attr: str) -> property:
-    """`np_random` for a single-env shell over a vector env of one (`self.<attr>`): the generator the
-    episodes draw from is the inner env's, so getting or setting the shell's must reach it."""
+def inner_np_random(attr: str) -> tuple[property, property]:
+    """`np_random, np_random_seed` for a single-env shell over a vector env of one (`self.<attr>`): the generator
+    the episodes draw from is the inner env's, so getting or setting the shell's must reach it, and its seed is
+    the inner one's (-1 once a generator was set, Gymnasium's convention), not that of the shell's unused one."""
     def get(self) -> np.random.Generator:
         return getattr(self, attr).np_random
 
     def put(self, value: np.random.Generator) -> None:
         getattr(self, attr).np_random = value
 
-    return property(get, put, doc="The generator the episodes draw from: the inner vector env's.")
+    def seed(self) -> int:
+        return getattr(self, attr).np_random_seed
+
+    return (property(get, put, doc="The generator the episodes draw from: the inner vector env's."),
+            property(seed, doc="The seed of that generator (-1 when it was set, not seeded)."))
 
 
 def _check_starts(dynamics: BatchedDynamics, starts: StartStates) -> None:
@@ -249,7 +254,6 @@ class TruncatedRolloutVectorEnv(VectorEnv):
         self._t = np.zeros(self.num_envs, dtype=np.int64)
         self._terminated = np.zeros(self.num_envs, dtype=bool)
         self._truncated = np.zeros(self.num_envs, dtype=bool)
-        self._np_random = np.random.default_rng()
         self._info_fields: dict = {}  # key -> (per-env shape, dtype) of the dynamics' info
 
     @property
@@ -363,7 +367,7 @@ class SingleRolloutEnv(gym.Env):
             raise single_env_error(err) from None
         return obs[0], float(rew[0]), bool(term[0]), bool(trunc[0]), _unbatch(info)
 
-    np_random = inner_np_random("vector_env")
+    np_random, np_random_seed = inner_np_random("vector_env")
 
     def close(self):
         self.vector_env.close()  # e.g. the MuJoCo oracle's thread pool

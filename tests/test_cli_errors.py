@@ -82,7 +82,11 @@ def test_paths_are_checked_before_the_work(tmp_path, capsys):
                         (["model", "train", "--dataset", "eor/hopper/medium-v0", "--out", str(tmp_path / "m.pt"),
                           "--checkpoint", str(tmp_path / "afile" / "c.ckpt")], "afile is a file"),
                         (["model", "eval", "--model", str(tmp_path / "none.pt"), "--json", str(tmp_path / "adir")],
-                         "--json")):
+                         "--json"),
+                        # before the probes (minutes each; the run named here is not even there)
+                        (["train", "--probe", str(tmp_path / "norun"), "--json", str(tmp_path / "adir")], "--json"),
+                        (["train", "--plot", str(tmp_path / "norun"), "--figure", str(tmp_path / "afile" / "f.png")],
+                         "--figure")):
         assert main(argv) == 2
         err = capsys.readouterr().err
         assert words in err and ("is a directory" in err or "is a file" in err), err

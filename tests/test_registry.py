@@ -146,6 +146,14 @@ def test_single_env_np_random_is_the_one_episodes_draw_from(env_id):
         env.np_random = np.random.default_rng(5)
         starts.append(env.reset()[0])
     np.testing.assert_array_equal(*starts)
+    assert env.np_random_seed == -1  # a generator set, not seeded: Gymnasium's convention
+    fresh = make(env_id).unwrapped  # the seed it reports is the one its episodes draw from (Gymnasium's check)
+    first = fresh.reset()[0]
+    np.testing.assert_array_equal(fresh.reset(seed=fresh.np_random_seed)[0], first)
+    assert fresh.reset(seed=3) and fresh.np_random_seed == 3
+    vec = make_vec(env_id, 2)  # the vector form's too: the seed of the generator its first reset drew from
+    first = vec.reset()[0]
+    np.testing.assert_array_equal(vec.reset(seed=vec.np_random_seed)[0], first)
 
 
 @pytest.mark.parametrize("env_id", [i for i in IDS if "Rollout" in i or "Oracle" in i or "Model" in i])

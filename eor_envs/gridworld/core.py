@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..rollout import real_array, require_finite
+from ..rollout import check_count, real_array, require_finite
 
 STATE_DIM = 2
 ACTION_DIM = 2
@@ -37,13 +37,12 @@ class GridWorldParams:
     goal_array: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
-        numbers = (*self.goal, *self.start_low, *self.start_high, self.max_step, self.gamma, self.horizon)
+        check_count(self.horizon, "horizon")  # an int: not True (1 step), "30" or 30.5
+        numbers = (*self.goal, *self.start_low, *self.start_high, self.max_step, self.gamma)
         if len(self.goal) != 2 or len(self.start_low) != 2 or len(self.start_high) != 2:
             raise ValueError(f"goal, start_low and start_high must be 2-D points: {self}")
         if not np.isfinite(np.asarray(numbers, dtype=np.float64)).all():
             raise ValueError(f"GridWorldParams must be finite: {self}")
-        if int(self.horizon) != self.horizon:
-            raise ValueError(f"horizon must be an integer, got {self.horizon}")
         for bad, rule, value in ((self.max_step <= 0, "max_step must be > 0", self.max_step),
                                  (self.horizon < 1, "horizon must be >= 1", self.horizon),
                                  (not 0.0 <= self.gamma < 1.0, "gamma must be in [0, 1)", self.gamma)):

@@ -206,7 +206,7 @@ class GridWorldEnv(gym.Env):
         self._ended = bool(term[0] or trunc[0])
         return obs[0], float(rew[0]), bool(term[0]), bool(trunc[0]), info
 
-    np_random = inner_np_random("_vec")  # the generator the episodes draw from: the core's
+    np_random, np_random_seed = inner_np_random("_vec")  # the generator the episodes draw from: the core's
 
     def render(self):
         frames = self._vec.render()

@@ -13,8 +13,12 @@ beside it:
 - the strip to its left: some point in the y-window must have x' >= x - r, i.e. the window's largest x';
 - the strip to its right: the window's smallest x' must be <= x + r.
 The windows are found by binary search and their largest / smallest x' by sparse tables (O(1) per query,
-O(|P| log |P|) memory). Decided in float64 like the box's test; states and points on a lattice (ties at
-exactly r) are decided exactly, which a test checks against brute force.
+O(|P| log |P|) memory). Every decision is the float64 test |s - p| <= r per axis, as brute force computes it:
+searching ys for y -+ r rounds differently (by an ulp, e.g. for a state k unit steps from a non-dyadic start), so
+each window end is bracketed by a few ulps and settled by bisection on the test itself (|y - y'| is monotone in
+y' on each side of y, in floats too); and a state's own strip is checked on both sides, since a point's floor(x / r)
+may round it into the strip from just beyond r. Tests check lattices (ties at exactly r) and states k unit steps
+from their starts against brute force.
 """
 
 from __future__ import annotations
@@ -51,10 +55,10 @@ class _Strips:
         self.r = r
         strip = np.floor(points[:, 0] / r).astype(np.int64)
         order = np.lexsort((points[:, 1], strip))
-        self.strip, self.y, x = strip[order], points[order, 1], points[order, 0]
+        self.strip, self.y, self.x = strip[order], points[order, 1], points[order, 0]
         self.ids, self.starts = np.unique(self.strip, return_index=True)
         self.ends = np.append(self.starts[1:], len(self.strip))
-        self.xmax, self.xmin = _SparseTable(x, np.maximum), _SparseTable(x, np.minimum)
+        self.xmax, self.xmin = _SparseTable(self.x, np.maximum), _SparseTable(self.x, np.minimum)
 
     def within(self, states: np.ndarray) -> np.ndarray:
         """[n] bool: some point p with ||s - p||_inf <= r."""
@@ -69,17 +73,46 @@ class _Strips:
             q = q[~out[q]]  # already known to be within r
             if not len(q):
                 continue
-            ys = self.y[lo:hi]
-            a = lo + np.searchsorted(ys, sy[q] - r, side="left")
-            b = lo + np.searchsorted(ys, sy[q] + r, side="right")
+            a, b = self._y_window(lo, hi, sy[q])
             hit = b > a  # some point of strip j lies in the y-window
             side = home[q] - j  # +1: strip j is on the state's left; -1: on its right; 0: its own
-            left, right = hit & (side == 1), hit & (side == -1)
-            found = hit & (side == 0)
+            left, right, own = hit & (side == 1), hit & (side == -1), hit & (side == 0)
+            found = np.zeros(len(q), dtype=bool)
             found[left] = sx[q[left]] - self.xmax.query(a[left], b[left]) <= r
             found[right] = self.xmin.query(a[right], b[right]) - sx[q[right]] <= r
+            # own strip: its points lie within r in x but for floor's rounding at the strip's edges
+            lowest, highest = self.xmin.query(a[own], b[own]), self.xmax.query(a[own], b[own])
+            x = sx[q[own]]
+            found[own] = (np.abs(x - lowest) <= r) | (np.abs(x - highest) <= r)
+            for i in np.flatnonzero(own)[~found[own]]:  # both extremes beyond r (rare): the window's points
+                found[i] = (np.abs(sx[q[i]] - self.x[a[i]:b[i]]) <= r).any()
             out[q[found]] = True
         return out
+
+    def _y_window(self, lo: int, hi: int, sy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """[a, b): strip lo:hi's points with |sy - y'| <= r in float64, per state. searchsorted on sy -+ r puts
+        each end within an ulp's worth of points of the right place; the test itself then moves it (over a run
+        of equal y' at a time, so duplicates cost one step), which only the few states at a tie need."""
+        ys, r = self.y[lo:hi], self.r
+
+        def inside(i, rows):
+            return np.abs(sy[rows] - ys[i]) <= r
+
+        ends = []
+        for edge, side, at_inside in ((sy - r, "left", True), (sy + r, "right", False)):
+            at = np.searchsorted(ys, edge, side=side)  # lower end: the first inside; upper end: the first outside
+            for back in (True, False):
+                rows = np.arange(len(sy))
+                while len(rows):
+                    i = at[rows] - 1 if back else at[rows]
+                    ok = (i >= 0) & (i < len(ys))
+                    rows, i = rows[ok], i[ok]
+                    # the point before the end is on the end's side, or the point at it is not: move past its run
+                    wrong = inside(i, rows) == at_inside if back else inside(i, rows) != at_inside
+                    rows, i = rows[wrong], i[wrong]
+                    at[rows] = np.searchsorted(ys, ys[i], side="left" if back else "right")
+            ends.append(lo + at)
+        return ends[0], ends[1]
 
 
 class PointReach:

@@ -13,6 +13,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from ..rollout import check_count
 from .core import (
     DEFAULT_PARAMS,
     GridWorldParams,
@@ -47,7 +48,7 @@ def policy_value(policy: Policy, states, params: GridWorldParams = DEFAULT_PARAM
     estimates. The tail bound then assumes |reward + bonus| <= 1 per step.
     """
     gamma = params.gamma if gamma is None else gamma
-    s = np.repeat(validate_states(states), samples, axis=0)
+    s = np.repeat(validate_states(states), check_count(samples, "samples"), axis=0)
     horizon = horizon_for_tolerance(gamma, tail_tol)
     total = np.zeros(len(s))
     discount = 1.0

@@ -64,6 +64,10 @@ def make_submission(results: list[dict], algorithm: str, track: str, code_versio
         if r.get("normalized_scores") is not None and not isinstance(r["normalized_scores"], list):
             raise SubmissionError("normalized_scores", f"must be a list in evaluation result {i}, got "
                                   f"{type(r['normalized_scores']).__name__}")
+        for key in ("returns", "normalized_scores"):  # joined, a short list here would shift later seeds' rows
+            if isinstance(r.get(key), list) and len(r[key]) != len(r["seeds"]):
+                raise SubmissionError(key, f"evaluation result {i} has {len(r[key])} rows for its "
+                                      f"{len(r['seeds'])} seeds")
     if first["reference_scores"] is None or any(r.get("normalized_scores") is None for r in results):
         raise SubmissionError("normalized_scores", "the evaluation has no normalized scores; evaluate MuJoCo "
                               "policies with --dataset so that the reference scores are known")

@@ -116,6 +116,11 @@ def load_paper_reference(path: str | os.PathLike) -> dict:
                 and isinstance(table.get("columns"), list) and isinstance(table.get("rows"), list)):
             raise ValueError(f"{path}: tables[{t}] must be an object with a 'title', a 'columns' list and a "
                              "'rows' list")
+        names = [("title", table["title"])] + [(f"columns[{c}]", name) for c, name in enumerate(table["columns"])]
+        names += [(f"rows[{r}][0]", row[0]) for r, row in enumerate(table["rows"]) if isinstance(row, list) and row]
+        for where, name in names:  # each is a markdown table cell or heading: a string on one line, no '|'
+            if not isinstance(name, str) or not name.strip() or "|" in name or "\n" in name:
+                raise ValueError(f"{path}: tables[{t}].{where} must be a one-line string without '|', got {name!r}")
         for r, row in enumerate(table["rows"]):
             if not (isinstance(row, list) and row and isinstance(row[0], str)):
                 raise ValueError(f"{path}: tables[{t}].rows[{r}] must be a list [name, [mean, std], ...]")

@@ -142,7 +142,7 @@ class LearnedModelDynamics:
         means = self._add_obs(deltas, states)
         if self.penalty_fn is None:
             penalty = np.zeros(n)
-            penalized = reward
+            penalized = reward.copy()  # not the info's array: a caller scaling its rewards in place must not edit it
         else:
             penalty = self.penalty_fn(means, stds)
             if not isinstance(penalty, torch.Tensor) or tuple(penalty.shape) != (n,):

@@ -67,12 +67,20 @@ def load_model(path: str | os.PathLike) -> SavedModel:
                          f"could not read it ({type(err).__name__})") from err
     if not isinstance(blob, dict) or blob.get("format") != MODEL_FORMAT:
         raise ValueError(f"{path} is not an eor learned-model file (format {MODEL_FORMAT})")
-    model = GaussianEnsemble(EnsembleConfig.from_dict(blob["config"]))
-    model.load_state_dict({k: (v.float() if v.is_floating_point() else v) for k, v in blob["state_dict"].items()})
-    model.eval()
-    content = blob.get("dataset_content") or _shipped_content().get(blob["dataset_checksum"])
-    return SavedModel(model=model, dataset_id=blob["dataset_id"], dataset_checksum=blob["dataset_checksum"],
-                      info=blob["info"], path=path, dataset_content=content)
+    try:  # a file of the right format whose fields are not what save_model writes: damaged, or not ours
+        model = GaussianEnsemble(EnsembleConfig.from_dict(blob["config"]))
+        model.load_state_dict({k: (v.float() if v.is_floating_point() else v) for k, v in blob["state_dict"].items()})
+        content = blob.get("dataset_content") or _shipped_content().get(blob["dataset_checksum"])
+        saved = SavedModel(model=model.eval(), dataset_id=blob["dataset_id"], dataset_checksum=blob["dataset_checksum"],
+                           info=blob["info"], path=path, dataset_content=content)
+    except (KeyError, TypeError, ValueError, AttributeError, RuntimeError) as err:
+        raise ValueError(f"{path} is not an eor learned-model file (format {MODEL_FORMAT}): a damaged field "
+                         f"({type(err).__name__}: {err})") from err
+    if not (isinstance(saved.dataset_id, str) and isinstance(saved.dataset_checksum, str)
+            and isinstance(saved.info, dict)):
+        raise ValueError(f"{path} is not an eor learned-model file (format {MODEL_FORMAT}): its dataset_id, "
+                         "dataset_checksum or info has the wrong type")
+    return saved
 
 
 def _shipped_content() -> dict:

@@ -25,6 +25,9 @@ _PENALTIES: dict[str, Penalty] = {}
 
 def register_penalty(name: str, fn: Penalty | None = None):
     """Register `fn` under `name` (usable as a decorator). Re-registering a name is an error."""
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"a penalty's name must be a non-empty string, got {name!r}")
+
     def add(f: Penalty) -> Penalty:
         if not callable(f):
             raise ValueError(f"penalty {name!r} must be callable, got {f!r}")
@@ -36,6 +39,8 @@ def register_penalty(name: str, fn: Penalty | None = None):
 
 
 def get_penalty(name: str) -> Penalty:
+    if not isinstance(name, str):  # (a list is unhashable: a TypeError, not this message)
+        raise ValueError(f"a penalty is named by a string; registered: {sorted(_PENALTIES)}; got {name!r}")
     if name not in _PENALTIES:
         raise ValueError(f"unknown penalty {name!r}; registered: {sorted(_PENALTIES)}")
     return _PENALTIES[name]

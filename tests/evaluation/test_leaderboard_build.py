@@ -48,6 +48,9 @@ def test_build_is_deterministic_and_order_independent(make_submission_dict):
     (lambda r: r["tables"][0]["rows"].append(7), r"rows\[\d+\] must be a list"),
     (lambda r: r.pop("source"), r"field 'source' must be a string"),
     (lambda r: r.pop("note"), r"field 'note' must be a string"),
+    (lambda r: r["tables"][0]["columns"].__setitem__(0, 3), r"tables\[0\]\.columns\[0\] must be a one-line string"),
+    (lambda r: r["tables"][0]["columns"].__setitem__(0, "a|b"), r"columns\[0\] must be a one-line string without '\|'"),
+    (lambda r: r["tables"][0].update(title="two\nlines"), r"tables\[0\]\.title must be a one-line string"),
 ])
 def test_a_malformed_paper_reference_is_named(tmp_path, edit, words):
     ref = json.loads(PAPER.read_text())

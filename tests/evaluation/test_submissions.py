@@ -179,6 +179,14 @@ def test_results_to_merge_must_agree(make_submission_dict):
         bad = {k: v for k, v in c.items() if k != key} if value is None else {**c, key: value}
         with pytest.raises(SubmissionError, match=words):
             make_submission([a, bad], "X", "gridworld", "v", 0, 0, "true", "CPU")
+    # each result's rows must match its own seeds: joined totals that agree would file rows under the wrong seeds
+    short = {**a, "seeds": [0, 2], "returns": a["returns"], "normalized_scores": a["normalized_scores"]}
+    long = {**c, "returns": c["returns"] * 2, "normalized_scores": c["normalized_scores"] * 2}
+    with pytest.raises(SubmissionError, match="field 'returns': evaluation result 0 has 1 rows for its 2 seeds"):
+        make_submission([short, long], "X", "gridworld", "v", 0, 0, "true", "CPU")
+    with pytest.raises(SubmissionError, match="field 'normalized_scores': evaluation result 1 has 2 rows for its 1"):
+        make_submission([a, {**c, "normalized_scores": long["normalized_scores"]}], "X", "gridworld", "v", 0, 0,
+                        "true", "CPU")
     for ref in (5, True, [0.0, 1.0, 2.0], {"min": 0.0, "max": 1.0}, ["0", 1.0]):  # each names the field and form
         with pytest.raises(SubmissionError, match=r"field 'reference_scores': must be a list \[min, max\]"):
             make_submission([{**a, "reference_scores": ref}], "X", "gridworld", "v", 0, 0, "true", "CPU")

@@ -159,3 +159,9 @@ def test_params_are_validated():
         GridWorldParams(start_low=(1.0, 1.0), start_high=(0.0, 0.0))
     with pytest.raises(ValueError, match="k must be >= 1"):
         core.edge_of_reach(np.zeros((1, 2)), 0)
+    for bad in (True, "30", 30.5, 0):  # True would be a 1-step episode, "30" a string that reads as 30
+        with pytest.raises(ValueError, match="horizon must be"):
+            GridWorldParams(horizon=bad)
+    for bad in (0, -1, 2.0):
+        with pytest.raises(ValueError, match="samples must be"):
+            values.policy_value(values.optimal_policy, np.zeros((3, 2)), samples=bad)

@@ -236,6 +236,9 @@ def test_bad_reset_options_and_samplers_are_refused():
         gym.make_vec("eor/GridWorldRollout-v0", num_envs=2, starts=ArrayStarts([[1.0], [2.0]]))
     with pytest.raises(ValueError, match="finite"):
         ArrayStarts([[np.nan, 0.0]])
+    for bad in ([[1 + 5j, 2.0]], [[True, False]]):  # complex would lose its imaginary part, bools read as 0/1
+        with pytest.raises(ValueError, match="start states must be real numbers"):
+            ArrayStarts(bad)
     with pytest.raises(ValueError, match="invalid start box"):
         BoxStarts(-2, 2)  # a scalar box: corners must be points
     from eor_envs.gridworld.env import GridWorldEnv

@@ -60,3 +60,23 @@ def test_bad_points_are_refused():
             PointReach(bad)
     with pytest.raises(ValueError, match="rollout length k must be >= 1"):
         PointReach(np.zeros((1, 2))).edge_of_reach(np.zeros((1, 2)), 0)
+
+
+@pytest.mark.parametrize("scale", [3.0, 1000.0], ids=["near the origin", "far from it"])
+def test_states_k_unit_steps_from_their_start_are_decided_as_brute_force_decides(scale):
+    """The states a saturating policy reaches (k or k - 1 unit steps from a non-dyadic start, summed in float64 as
+    the env sums them) lie within an ulp of the reach radius: the index must decide each as the float64 distance
+    test itself does, on both axes and at the strips' edges."""
+    rng = np.random.default_rng(0)
+    for k in (5, 10):
+        points = rng.uniform(-scale, scale, size=(400, 2))
+        points[:100] = np.round(points[:100] / k) * k + rng.choice([-1, 1], (100, 2)) * 1e-13  # at strip edges
+        starts = points[rng.integers(0, len(points), 3000)]
+        steps = rng.choice([-1.0, 0.0, 1.0], size=(3000, 2))
+        steps[np.abs(steps).max(1) == 0] = 1.0
+        moves = k - rng.integers(0, 2, size=3000)  # k or k - 1 steps: ties at both radii
+        states = starts.copy()
+        for t in range(k):
+            states = states + steps * (t < moves)[:, None]  # (+ 0.0 once a state has made its moves: exact)
+        got = PointReach(points).edge_of_reach(states, k)
+        np.testing.assert_array_equal(got, _brute(states, points, k))

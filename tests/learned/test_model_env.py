@@ -312,3 +312,23 @@ def test_a_registered_penalty_of_the_wrong_shape_is_named(dataset, tiny_model, m
     with pytest.raises(ValueError, match=r"penalty 'per-dim' must return a tensor of shape \[4\] \(one value per "
                                          r"env\), got Tensor of shape \(4, 12\)"):
         env.step(np.zeros((4, 3)))
+
+
+@pytest.mark.parametrize("field, value", [("config", 5), ("state_dict", {}), ("state_dict", None),
+                                          ("dataset_id", 3), ("info", "x")])
+def test_a_model_file_with_a_damaged_field_is_refused_naming_the_file(tiny_model, tmp_path, field, value):
+    blob = torch.load(tiny_model, weights_only=True)
+    blob[field] = value
+    bad = tmp_path / "bad.pt"
+    torch.save(blob, bad)
+    with pytest.raises(ValueError, match="bad.pt is not an eor learned-model file"):
+        load_model(bad)
+
+
+def test_rewards_without_a_penalty_are_not_the_infos_array(dataset, tiny_model):
+    env = gym.make_vec("eor/HopperModel-v0", num_envs=4, model_path=tiny_model)
+    env.reset(seed=0)
+    _, rew, _, _, info = env.step(np.zeros((4, 3)))
+    kept = info["unpenalized_reward"].copy()
+    rew *= 0.1  # a caller scaling its rewards in place
+    np.testing.assert_array_equal(info["unpenalized_reward"], kept)

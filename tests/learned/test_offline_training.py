@@ -118,6 +118,11 @@ def test_defaults_follow_the_papers_tables():
     ({"algo": "bc", "num_rollouts": 10}, "model-free.*num_rollouts"),
     ({"algo": "mbpo", "rollout_length": 500}, r"probe's horizon \(500\) must exceed the rollout length \(500\)"),
     ({"algo": "sac-n", "eta": 1.0}, "sac-n has no diversity term .* makes it EDAC: use edac"),
+    ({"algo": "edac", "eta": 0.0}, "edac with eta 0 has no diversity term, which makes it SAC-N: use sac-n"),
+    ({"seed": 2**31 - 1}, r"seed must be an integer in \[0, 2146483647\] \(evaluate's seeds\), got 2147483647"),
+    ({"seed": -1}, "seed must be an integer"),
+    ({"seed": True}, "seed must be an integer"),
+    ({"eval_episodes": 1001}, r"eval_episodes must be <= 1000 \(one evaluation env each\), got 1001"),
     ({"algo": "ravl", "num_critics": 1}, r"ravl's diversity term \(eta 100\) needs num_critics >= 2, got 1"),
 ])
 def test_bad_settings_are_refused_with_the_reason(kw, match):
@@ -162,6 +167,27 @@ def test_a_resumed_run_refuses_a_changed_model_file_and_a_lost_spec(dataset, tin
     (run / "spec.json").unlink()
     with pytest.raises(ValueError, match="no readable spec.json"):
         train_offline(_spec("mbpo", model, epochs=2), tmp_path / "runs")
+    (run / "spec.json").write_text("[]")  # JSON, but not a spec: named, not an AttributeError
+    with pytest.raises(ValueError, match=r"no readable spec.json \(it holds a list, not a run's spec\)"):
+        train_offline(_spec("mbpo", model, epochs=2), tmp_path / "runs")
+
+
+def test_a_resumed_run_refuses_fewer_epochs_a_damaged_state_and_a_lost_log(dataset, tiny_model, tmp_path):
+    import torch
+
+    run = train_offline(_spec("mbpo", tiny_model, epochs=2), tmp_path)
+    with pytest.raises(ValueError, match="trained 2 epochs, more than the 1 asked for: ask for at least 2"):
+        train_offline(_spec("mbpo", tiny_model, epochs=1), tmp_path)  # once: "finished", spec.json saying 1
+    assert json.loads((run / "spec.json").read_text())["epochs"] == 2
+    metrics = (run / "metrics.csv").read_text()
+    (run / "metrics.csv").unlink()
+    with pytest.raises(ValueError, match="does not log the checkpoint's 2 epochs \\(it has 0 rows\\)"):
+        train_offline(_spec("mbpo", tiny_model, epochs=3), tmp_path)
+    (run / "metrics.csv").write_text(metrics)
+    ckpt = torch.load(run / "checkpoint.pt", weights_only=False)
+    torch.save({**ckpt, "mbpo": [1, 2]}, run / "checkpoint.pt")
+    with pytest.raises(ValueError, match="checkpoint.pt is damaged: it holds no MBPO state"):
+        train_offline(_spec("mbpo", tiny_model, epochs=3), tmp_path)
 
 
 def test_a_run_made_before_a_setting_existed_still_resumes(dataset, tiny_model, tmp_path):

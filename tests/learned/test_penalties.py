@@ -63,4 +63,8 @@ def test_register_a_penalty_and_refuse_bad_names(monkeypatch):
         register_penalty("mopo", mean_std)
     with pytest.raises(ValueError, match="unknown penalty 'nope'"):
         get_penalty("nope")
+    with pytest.raises(ValueError, match=r"a penalty is named by a string.*got \['mopo'\]"):
+        get_penalty(["mopo"])  # (unhashable: once a TypeError)
+    with pytest.raises(ValueError, match="a penalty's name must be a non-empty string"):
+        register_penalty(3, mean_std)
     assert {"mopo", "disagreement"} <= set(available_penalties())

@@ -44,6 +44,9 @@ def test_config_validation():
     with pytest.raises(ValueError, match="eta"):
         _cfg(eta=-1.0)
     assert _cfg().entropy_target == -2.0
+    if not torch.cuda.is_available():  # a CPU torch: refused at the config, not by an AssertionError in .to()
+        with pytest.raises(ValueError, match="sees no CUDA device.*use --device cpu"):
+            _cfg(device="cuda")
     assert dataclasses.is_dataclass(SACConfig) and SACConfig.__dataclass_params__.frozen
 
 
