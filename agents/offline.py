@@ -277,9 +277,11 @@ def train_offline(spec: OfflineSpec, out_dir: str | Path = "runs/offline", devic
     meta = {**asdict(spec), "hyperparameters": hp, "eval_env": eval_env_for_dataset(spec.dataset_id), "device": device,
             "model_sha256": model_sha, "computed_with": with_start(old.get("computed_with", []), device, threads)}
 
-    def on_start(_trainer):  # once the checkpoint has loaded: a damaged one leaves the run's files as they were
-        if not resume:
-            remove_outputs(run_dir, "policy.pt", "critics.pt")  # a finished run's (MBPO drops checkpoint, metrics)
+    def on_start(trainer_):  # once the checkpoint has loaded: a damaged one leaves the run's files as they were
+        # A finished run's final files go when it starts over (MBPO drops checkpoint and metrics) or is extended,
+        # as the grid world's do: a run killed on its way to more epochs leaves no older policy.pt beside them.
+        if not resume or trainer_.epoch < spec.epochs:
+            remove_outputs(run_dir, "policy.pt", "critics.pt")
         atomic_write_json(run_dir / "spec.json", meta, indent=1)
 
     run_dir.mkdir(parents=True, exist_ok=True)

@@ -54,10 +54,12 @@ def test_same_seed_same_metrics_and_resume_extends(dataset, tiny_model, tmp_path
     assert _rows(train_offline(_spec("mopo", tiny_model, seed=1), tmp_path / "b")) != _rows(a)
     first_two, trained, real_epoch = (a / "metrics.csv").read_text(), [], MBPO.train_epoch
     monkeypatch.setattr(MBPO, "train_epoch",
-                        lambda self, *args, **kw: trained.append(self.epoch + 1) or real_epoch(self, *args, **kw))
+                        lambda self, *args, **kw: trained.append((self.epoch + 1, (a / "policy.pt").exists()))
+                        or real_epoch(self, *args, **kw))
     longer = train_offline(_spec("mopo", tiny_model, epochs=3), tmp_path / "a")  # same run dir, extended
     assert longer == a and len(final_scores(a)) == 3
-    assert trained == [3]  # from the checkpoint: only the new epoch was trained
+    # from the checkpoint: only the new epoch was trained, with the 2-epoch policy.pt gone (a kill then leaves none)
+    assert trained == [(3, False)] and (a / "policy.pt").is_file()
     assert (a / "metrics.csv").read_text().startswith(first_two)  # epochs 1-2's rows (timings too) kept
     starts = json.loads((a / "spec.json").read_text())["computed_with"]  # resumed as started: one start listed
     assert starts == [start_record("cpu", 1)] and starts[0]["code"] == code_version()
