@@ -91,13 +91,20 @@ class GridWorldDiagnostics:
         out.update(dict.fromkeys(DIAG_COLUMNS + SOFT_COLUMNS, float("nan")))
         epoch = int(row["epoch"])
         if self.every and (epoch % self.every == 0 or epoch == 1 or epoch == trainer.config.epochs):
-            out.update(self.q_errors(agent, arrays["next_obs"], edge, epoch))
+            # The run's last epoch off the every-epoch grid is measured too, from a generator of its own: a run
+            # later extended past it then draws the same numbers from self.rng as a run trained that far at once
+            # (it also keeps that epoch's extra measurement, which the other has not).
+            off_grid = epoch % self.every != 0 and epoch != 1
+            rng = np.random.default_rng(derive_seed(self.seed, f"last_epoch_{epoch}")) if off_grid else self.rng
+            out.update(self.q_errors(agent, arrays["next_obs"], edge, epoch, rng))
             self.history["diag_epochs"].append(epoch)
             if trainer.last_trajectories is not None:
                 self.history["trajectories"][epoch] = trainer.last_trajectories.copy()
         return out
 
-    def q_errors(self, agent, next_obs: np.ndarray, edge: np.ndarray, epoch: int = 0) -> dict[str, float]:
+    def q_errors(self, agent, next_obs: np.ndarray, edge: np.ndarray, epoch: int = 0,
+                 rng: np.random.Generator | None = None) -> dict[str, float]:
+        rng = self.rng if rng is None else rng
         res: dict[str, float] = {"diag_edge_states": int(min(edge.sum(), self.num_states))}
         for name, pool in (("edge", np.flatnonzero(edge)), ("other", np.flatnonzero(~edge))):
             if len(pool) == 0:
@@ -105,7 +112,7 @@ class GridWorldDiagnostics:
                 res[f"q_err_soft_{name}"] = res[f"q_true_soft_{name}"] = float("nan")
                 self.history[f"var_{name}"].append(np.zeros(0, dtype=np.float32))
                 continue
-            pick = self.rng.choice(pool, size=min(self.num_states, len(pool)), replace=False)
+            pick = rng.choice(pool, size=min(self.num_states, len(pool)), replace=False)
             s = next_obs[pick].astype(np.float64)
             a = agent.act(s)
             qs = agent.q_values(s, a)  # [N, n]

@@ -122,11 +122,14 @@ def claim_next(out: Path, specs: list[GridRunSpec]) -> GridRunSpec | None:
 
 
 def release(out: Path, spec: GridRunSpec) -> None:
-    """Drop this process's claim on `spec` (another process's claim is left alone)."""
+    """Drop this process's claim on `spec` (another process's claim is left alone), and the run's directory if
+    nothing else is in it: a start refused before it wrote anything (a bad --device) leaves no empty run behind."""
     claim = out / spec.run_name / "claim"
     with directory_lock(out):
         if _is_mine(claim):
             claim.unlink(missing_ok=True)
+            with contextlib.suppress(OSError):  # not empty (or gone): kept
+                claim.parent.rmdir()
 
 
 @contextlib.contextmanager

@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .atomic import atomic_write_json, check_output_path
-from .policy_forms import Policy, as_policy, checked_actions, load_agent_checkpoint, resolve_attr  # noqa: F401
+from .policy_forms import Policy, as_policy, checked_actions, load_agent_checkpoint, resolve_attr, warn_if_other_env  # noqa: F401
 
 GRIDWORLD_ENV_ID = "eor/GridWorld-v0"
 EPISODE_SEED_STRIDE = 1_000_000  # episode j of seed s is reset with s * stride + j
@@ -265,6 +265,8 @@ def evaluate(policy, env_id: str | None = None, dataset_id: str | None = None, e
         raise ValueError(f"got {len(policy)} policies for {len(seeds)} seeds; "
                          "give one policy or one per seed")
     policies = [as_policy(p) for p in policy] if many else [as_policy(policy)] * len(seeds)
+    for p in {id(p): p for p in policies}.values():
+        warn_if_other_env(p, env_id)
     ref = reference_scores(env_id, dataset_id)
 
     bar = None

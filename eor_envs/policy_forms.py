@@ -86,15 +86,23 @@ def load_agent_checkpoint(path: str | os.PathLike) -> Policy:
         obj = load_checkpoint(path, resume_hint=False)  # `eor evaluate` has no --no-resume to suggest
     except Exception as err:  # torch raises many kinds of errors on a file that is not a checkpoint
         raise ValueError(f"cannot load {path} as an eor checkpoint: {err}") from err
-    found = _sac_state(obj)
+    try:
+        found = _sac_state(obj)
+    except KeyError as err:
+        raise ValueError(f"{path} is not a usable eor checkpoint: its eor-actor-v1 record lacks {err}") from err
     if found is None:
         keys = sorted(obj) if isinstance(obj, dict) else type(obj).__name__
         raise ValueError(f"{path} holds no eor SAC agent (a SAC state_dict, an MBPO checkpoint or an "
                          f"eor-actor-v1 policy file); found {keys}")
     config, actor = found
     known = {f.name for f in fields(SACConfig)}
-    sac = SAC(SACConfig(**{**{k: v for k, v in config.items() if k in known}, "device": "cpu"}), seed=0)
-    sac.actor.load_state_dict(actor)
+    try:  # the right keys with the wrong contents: a damaged file, or one of another program's
+        sac = SAC(SACConfig(**{**{k: v for k, v in dict(config).items() if k in known}, "device": "cpu"}), seed=0)
+        sac.actor.load_state_dict(actor)
+    except (TypeError, KeyError, RuntimeError, ValueError) as err:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise ValueError(f"{path} is not a usable eor checkpoint: its agent config or actor weights do not fit "
+                         f"({type(err).__name__}: {first})") from err
     sac.actor.eval()
     obs_dim, trained_on = sac.config.obs_dim, obj.get("gym_id") if isinstance(obj, dict) else None
 
@@ -105,7 +113,22 @@ def load_agent_checkpoint(path: str | os.PathLike) -> Policy:
                              f"have shape {np.shape(obs)[1:]}")
         return sac.act(obs, deterministic=True)
 
+    policy.trained_on = trained_on  # what evaluate() compares with the env it is asked for (`warn_if_other_env`)
     return policy
+
+
+def warn_if_other_env(policy, env_id: str) -> None:
+    """Warn when an eor checkpoint records another real env than `env_id`: Walker2d-v5's and HalfCheetah-v5's
+    observations and actions have the same sizes, so nothing else would notice. A grid-world rollout env's
+    policy is evaluated on eor/GridWorld-v0, which is no other env."""
+    trained_on = getattr(policy, "trained_on", None)
+    if not isinstance(trained_on, str):
+        return
+    real = "eor/GridWorld-v0" if trained_on.startswith("eor/GridWorld") else trained_on
+    if real != env_id:
+        import warnings
+
+        warnings.warn(f"this policy was trained on {trained_on}, and is evaluated on {env_id}", stacklevel=3)
 
 
 def as_policy(policy) -> Policy:
@@ -200,7 +223,10 @@ def checked_actions(policy: Policy, obs: np.ndarray, act_dim: int) -> np.ndarray
         raise PolicyError(f"the policy raised {_raised(err)} when called with observations of shape {obs.shape} "
                           f"({obs.dtype})") from err
     if hasattr(a, "detach"):  # a torch tensor returned by a plain callable
-        a = a.detach().cpu().numpy()
+        a = a.detach().cpu()
+        if a.is_floating_point():  # bfloat16 has no NumPy dtype; float64 holds every float dtype exactly
+            a = a.double()
+        a = a.numpy()
     if a is None:  # np.asarray(None, float64) is a NaN scalar: "shape ()" would hide a missing `return`
         raise ValueError(f"policy returned None, not an array of actions [n, {act_dim}] (a missing `return`?)")
     try:

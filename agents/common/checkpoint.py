@@ -3,6 +3,7 @@ renamed over the target, so a run killed mid-write never leaves a truncated chec
 
 from __future__ import annotations
 
+import errno
 import os
 import pickle
 import struct
@@ -47,7 +48,12 @@ def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = 
     hint = ("; rerun with --no-resume (resume=False) to start the run over"
             if resume_hint and path.name == "checkpoint.pt" else "")
     try:
-        obj = torch.load(path, map_location=map_location, weights_only=False)
+        try:
+            obj = torch.load(path, map_location=map_location, weights_only=False)
+        except OSError as err:  # torch's zip reader seeks past the end of a truncated small file: EINVAL
+            if err.errno != errno.EINVAL:
+                raise
+            raise EOFError(f"truncated ({err})") from err
     except DAMAGE as err:
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         raise ValueError(f"{path} is damaged and cannot be loaded ({type(err).__name__}: {first}){hint}") from err

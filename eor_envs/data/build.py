@@ -24,7 +24,7 @@ import numpy as np
 from ..atomic import atomic_write_json
 from ..hardware import cpu_description
 from .collect import Episode, collect_episodes, mujoco_state
-from .ids import GRIDWORLD_ENV_ID, NAMESPACE, dataset_path, dataset_root
+from .ids import GRIDWORLD_ENV_ID, NAMESPACE, dataset_path, dataset_root, is_built
 from .manifest import (
     BUILD_RECORD,
     checksum_dir,
@@ -169,7 +169,7 @@ def build_dataset(dataset_id: str, root: str | os.PathLike | None = None, force:
         raise ValueError(f"recipe is for {recipe.dataset_id!r}, not {dataset_id!r}")
     root = Path(root) if root is not None else dataset_root()
     final = dataset_path(dataset_id, root)
-    if final.exists() and not force:
+    if is_built(dataset_id, root) and not force:  # a folder without data/ is no build: built over (_install)
         raise FileExistsError(f"{dataset_id} is already built at {final} (use --force to rebuild)")
     root.mkdir(parents=True, exist_ok=True)
     clean_stale_builds(root)

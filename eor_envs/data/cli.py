@@ -6,7 +6,7 @@ import json
 import sys
 import time
 
-from .ids import DATASET_IDS, MUJOCO_TASKS, dataset_path, dataset_root
+from .ids import DATASET_IDS, MUJOCO_TASKS, dataset_path, dataset_root, is_built
 
 
 def _ids(args_ids: list[str]) -> list[str]:
@@ -43,7 +43,7 @@ def cmd_list(args) -> int:
     for i in DATASET_IDS:
         e = entries.get(i, {})
         path = dataset_path(i, root)
-        built = (path / "data").is_dir()
+        built = is_built(i, root)
         local = _local_stats(path) if built else None
         stats = local or e
         differs = bool(local and e) and (
@@ -62,7 +62,7 @@ def cmd_build(args) -> int:
 
     failed = 0
     for i in _ids(args.ids):
-        if (dataset_path(i) / "data").is_dir() and not args.force:
+        if is_built(i) and not args.force:
             print(f"{i}: already built (use --force to rebuild)")
             continue
         t0 = time.time()
@@ -71,7 +71,7 @@ def cmd_build(args) -> int:
                 report = build_and_record(i, force=args.force, other_build=args.add_build)
             else:
                 report = build_dataset(i, force=args.force)
-        except (FileNotFoundError, ValueError) as err:
+        except (FileNotFoundError, FileExistsError, ValueError) as err:  # the other ids are still built
             print(f"{i}: FAILED: {err}", file=sys.stderr)
             failed += 1
             continue
@@ -95,7 +95,7 @@ def cmd_verify(args) -> int:
     manifest = load_manifest()
     ids = _ids(args.ids)
     if not args.ids:  # by default, every dataset that is built
-        ids = [i for i in ids if dataset_path(i).exists()]
+        ids = [i for i in ids if is_built(i)]
         if not ids:
             print(f"no datasets built under {dataset_root()}")
             return 0

@@ -78,3 +78,9 @@ def dataset_path(dataset_id: str, root: Path | None = None) -> Path:
     """Directory of a built dataset (Minari layout: `<root>/<id>/data/{main_data.hdf5,metadata.json}`)."""
     parse_dataset_id(dataset_id)
     return Path(root if root is not None else dataset_root()) / dataset_id
+
+
+def is_built(dataset_id: str, root: Path | None = None) -> bool:
+    """Whether `dataset_id` is built under `root`: its `data/` directory is there (a folder without it, e.g. left
+    by hand, is not a build). The one test every command uses."""
+    return (dataset_path(dataset_id, root) / "data").is_dir()

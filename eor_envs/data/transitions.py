@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..atomic import atomic_path
-from .ids import NAMESPACE, dataset_path, dataset_root
+from .ids import NAMESPACE, dataset_path, dataset_root, is_built
 from .manifest import MAIN_FILE, file_sha256
 
 CACHE_DIR = ".cache"
@@ -26,7 +26,7 @@ def open_dataset(dataset_id: str, root: str | Path | None = None):
     import minari
 
     path = dataset_path(dataset_id, None if root is None else Path(root))
-    if not (path / "data").is_dir():
+    if not is_built(dataset_id, None if root is None else Path(root)):
         raise FileNotFoundError(f"dataset {dataset_id} is not built at {path}; run `eor datasets build {dataset_id}`")
     try:
         return minari.MinariDataset(path / "data")

@@ -92,6 +92,20 @@ def test_existing_dataset_needs_force(grid_recipe):
     assert minari.load_dataset(grid_recipe.dataset_id).total_steps == 300
 
 
+def test_a_folder_without_data_is_not_a_build(grid_recipe):
+    """A dataset's folder left without its data/ (by hand, or a copy cut short): every command reads it as not
+    built (as `eor datasets list` does), and a build goes over it without --force."""
+    from eor_envs.data.ids import is_built
+
+    folder = dataset_path(grid_recipe.dataset_id)
+    folder.mkdir(parents=True)
+    (folder / "notes.txt").write_text("x")
+    assert not is_built(grid_recipe.dataset_id)
+    build_dataset(grid_recipe.dataset_id, recipe=grid_recipe)
+    assert is_built(grid_recipe.dataset_id) and not (folder / "notes.txt").exists()
+    assert minari.load_dataset(grid_recipe.dataset_id).total_steps == 300
+
+
 def test_interrupted_build_leaves_no_dataset(grid_recipe, monkeypatch):
     import eor_envs.data.build as build
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -121,23 +122,41 @@ def test_eor_agent_checkpoint(tmp_path):
     junk = save_checkpoint(tmp_path / "junk.pt", {"weights": 1})
     with pytest.raises(ValueError, match="holds no eor SAC agent"):
         evaluate(junk, GRID, episodes=2)
+    # the right keys, the wrong contents: named with the file, not a TypeError / KeyError / state_dict error
+    for name, obj, words in (
+            ("cfg.pt", {"config": {"obs_dim": 2}, "actor": {}, "critic": {}}, "agent config or actor weights"),
+            ("weights.pt", {**sac.state_dict(), "actor": {}}, "agent config or actor weights"),
+            ("actor1.pt", {"format": "eor-actor-v1", "act_dim": 2, "actor": {}}, "record lacks 'obs_dim'")):
+        bad = save_checkpoint(tmp_path / name, obj)
+        with pytest.raises(ValueError, match=f"{name} is not a usable eor checkpoint: .*{words}"):
+            evaluate(bad, GRID, episodes=2)
     # a policy for another env: named with its input size and the env it was trained on, not a matmul error
     hopper = sac_mod.SAC(sac_mod.SACConfig(obs_dim=11, act_dim=3, hidden=16, layers=2), seed=3)
     other = save_checkpoint(tmp_path / "policy.pt", hopper.policy_file(gym_id="Hopper-v5", epoch=1))
-    with pytest.raises(ValueError, match=r"policy.pt is a policy for observations of size 11 \(it was trained on "
-                                         r"Hopper-v5\); this env's observations have shape \(2,\)") as info:
+    with pytest.warns(UserWarning, match="trained on Hopper-v5"), \
+            pytest.raises(ValueError, match=r"policy.pt is a policy for observations of size 11 \(it was trained on "
+                                            r"Hopper-v5\); this env's observations have shape \(2,\)") as info:
         evaluate(other, GRID, episodes=2)
     assert "the policy raised" not in str(info.value)  # eor's own check, not an error of the user's code
+    # another env with the same sizes (Walker2d-v5 / HalfCheetah-v5 in MuJoCo): nothing fails, so eor warns
+    seen = save_checkpoint(tmp_path / "elsewhere.pt", sac.policy_file(gym_id="eor/GridWorldRolloutK5-v0", epoch=1))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a grid-world rollout env's policy on eor/GridWorld-v0: no warning
+        evaluate(seen, GRID, episodes=2)
+    other_env = save_checkpoint(tmp_path / "other.pt", sac.policy_file(gym_id="Walker2d-v5", epoch=1))
+    with pytest.warns(UserWarning, match="trained on Walker2d-v5, and is evaluated on eor/GridWorld-v0"):
+        evaluate(other_env, GRID, episodes=2)
 
 
-@pytest.mark.parametrize("dtype", ["float32", "float64"])
+@pytest.mark.parametrize("dtype", ["float32", "float64", "bfloat16"])
 def test_a_torch_module_is_a_policy(dtype):
     """`net(obs)` with numpy observations fails inside torch; eor hands a module a tensor of its own dtype."""
     torch = pytest.importorskip("torch")
     torch.manual_seed(0)
     net = torch.nn.Sequential(torch.nn.Linear(2, 8), torch.nn.Tanh(), torch.nn.Linear(8, 2), torch.nn.Tanh())
     net = net.to(getattr(torch, dtype))
-    by_hand = lambda obs: net(torch.as_tensor(obs, dtype=getattr(torch, dtype))).detach().numpy()  # noqa: E731
+    by_hand = lambda obs: net(torch.as_tensor(obs, dtype=getattr(torch, dtype))).detach().double().numpy()  # noqa: E731
+    # (bfloat16: NumPy has no such dtype, so the module's actions come back as float64, which holds them exactly)
     np.testing.assert_array_equal(evaluate(net, GRID, episodes=4).returns, evaluate(by_hand, GRID, episodes=4).returns)
 
 

@@ -166,6 +166,17 @@ def test_checkpoint_is_atomic_and_roundtrips(tmp_path, monkeypatch):
         assert ("--no-resume" in str(info.value)) == (name == "checkpoint.pt")
 
 
+def test_a_small_checkpoint_cut_short_is_named_as_damaged(tmp_path):
+    """A small file cut short (a width-64 policy.pt): torch's zip reader raises OSError EINVAL, damage too."""
+    small = tmp_path / "small.pt"
+    torch.save({"w": torch.zeros(64, 64)}, small)
+    cut = small.read_bytes()
+    for keep in (0.3, 0.6, 0.95):
+        small.write_bytes(cut[: int(len(cut) * keep)])
+        with pytest.raises(ValueError, match="small.pt is damaged and cannot be loaded"):
+            load_checkpoint(small)
+
+
 def test_csv_logger_resume_drops_rows_after_checkpoint(tmp_path):
     log = CSVLogger(tmp_path / "m.csv")
     for e in range(1, 5):

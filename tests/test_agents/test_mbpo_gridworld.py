@@ -212,6 +212,21 @@ def test_save_stop_resume_equals_uninterrupted(tmp_path, monkeypatch):
     assert _rows(resumed / "metrics.csv") == _rows(full / "metrics.csv")
 
 
+def test_a_run_extended_past_an_off_grid_end_measures_what_a_run_trained_that_far_at_once_measures(tmp_path):
+    """A run's last epoch is measured even off the diagnostics' every-epoch grid; extending the run past it must
+    not shift the diagnostics' samples of the epochs after it (training itself never depended on them)."""
+    tiny = {**TINY, "diag_every": 3}
+    run = run_gridworld(GridRunSpec(agent="sac", epochs=2, **tiny), tmp_path / "ext", resume=False)
+    run_gridworld(GridRunSpec(agent="sac", epochs=4, **tiny), tmp_path / "ext", resume=True)
+    fresh = run_gridworld(GridRunSpec(agent="sac", epochs=4, **tiny), tmp_path / "fresh", resume=False)
+    extended, once = _rows(run / "metrics.csv"), _rows(fresh / "metrics.csv")
+    assert extended[1]["q_err_other"] != "nan" and once[1]["q_err_other"] == "nan"  # epoch 2: the first end
+    timing = ("wall_s", "cpu_s", "collect_s")
+    for e in (0, 2, 3):
+        assert {k: v for k, v in extended[e].items() if k not in timing} == \
+            {k: v for k, v in once[e].items() if k not in timing}, f"epoch {e + 1}"
+
+
 def _kill_in_epoch(epoch: int, monkeypatch) -> None:
     """MBPO.train_epoch raises KeyboardInterrupt (a session's hard end) when it starts epoch `epoch`."""
     real_epoch = MBPO.train_epoch

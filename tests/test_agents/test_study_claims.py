@@ -112,4 +112,7 @@ def test_a_preset_run_refuses_a_directory_a_live_worker_trains(tmp_path):
     other = _specs()[1]
     with holding(tmp_path, other):
         assert claim_next(tmp_path, [other]) is None  # held for the duration
-    assert not (tmp_path / other.run_name / "claim").exists()
+    assert not (tmp_path / other.run_name).exists()  # a start that wrote nothing (refused) leaves no directory
+    with holding(tmp_path, other):
+        (tmp_path / other.run_name / "spec.json").write_text("{}")
+    assert not (tmp_path / other.run_name / "claim").exists() and (tmp_path / other.run_name / "spec.json").exists()
