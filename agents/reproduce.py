@@ -72,9 +72,11 @@ def _cost(spec: GridRunSpec) -> float:
 
 
 def _worker(job):
-    from .study_claims import holding
+    from .study_claims import holding, is_finished
 
     spec, out, device, resume, threads = job
+    if resume and is_finished(Path(out) / spec.run_name, spec):  # as the study's workers: trained this far or
+        return str(Path(out) / spec.run_name)  # further (a run continued past the preset's epochs is not cut back)
     with holding(Path(out), spec):  # the study's workers may share these directories (same run names)
         return str(run_gridworld(spec, out, device=device, resume=resume, show_progress=True, threads=threads))
 

@@ -30,7 +30,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .atomic import atomic_write_json, check_output_path
-from .policy_forms import Policy, as_policy, checked_actions, load_agent_checkpoint, resolve_attr, warn_if_other_env  # noqa: F401
+from .policy_forms import (  # noqa: F401 (re-exported: `from eor_envs.evaluation import as_policy` etc.)
+    Policy,
+    as_policy,
+    checked_actions,
+    load_agent_checkpoint,
+    resolve_attr,
+    warn_if_other_env,
+)
 
 GRIDWORLD_ENV_ID = "eor/GridWorld-v0"
 EPISODE_SEED_STRIDE = 1_000_000  # episode j of seed s is reset with s * stride + j
