@@ -345,3 +345,17 @@ def test_sac_learns_the_grid_world_through_the_rollout_loop(tmp_path):
                        for p in ("optimal", "random"))
     assert returns[0] < 0.2 * optimal  # it starts far from the optimum...
     assert returns[-1] > 0.9 * optimal > 10 * random  # ...and ends near it
+
+
+def test_a_run_trained_past_the_asked_epochs_is_reused_not_cut_back(tmp_path):
+    """`eor reproduce gridworld` on a run directory trained further than its preset (e.g. continued to 300 epochs):
+    reused as finished, as the study's workers do, not refused (a run is never cut back) nor relabelled."""
+    from agents.reproduce import _worker
+
+    tiny = {"hidden": 16, "layers": 2, "num_rollouts": 32, "updates_per_epoch": 5, "diag_every": 1}
+    run = run_gridworld(GridRunSpec(agent="sac", epochs=2, **tiny), tmp_path, resume=False)
+    spec_json = (run / "spec.json").read_text()
+    assert _worker((GridRunSpec(agent="sac", epochs=1, **tiny), tmp_path, "cpu", True, 1)) == str(run)
+    assert (run / "spec.json").read_text() == spec_json and json.loads(spec_json)["epochs"] == 2
+    with pytest.raises(ValueError, match="trained 2 epochs, more than the 1 asked for"):  # the loop itself refuses
+        run_gridworld(GridRunSpec(agent="sac", epochs=1, **tiny), tmp_path, resume=True)

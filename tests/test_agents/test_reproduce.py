@@ -396,18 +396,3 @@ def test_a_run_continued_to_more_epochs_does_not_replace_its_finished_archived_c
     assert archive_runs(src, dst) == []
     archived = GridRunSpec.from_json(json.loads((dst / "run" / "spec.json").read_text()))
     assert archived.epochs == 2 and (dst / "run" / "history.pt").exists()
-
-
-def test_a_run_trained_past_the_asked_epochs_is_reused_not_cut_back(tmp_path):
-    """`eor reproduce gridworld` on a run directory trained further than its preset (e.g. continued to 300 epochs):
-    reused as finished, as the study's workers do, not refused (a run is never cut back) nor relabelled."""
-    from agents.gridworld import GridRunSpec, run_gridworld
-    from agents.reproduce import _worker
-
-    tiny = {"hidden": 16, "layers": 2, "num_rollouts": 32, "updates_per_epoch": 5, "diag_every": 1}
-    run = run_gridworld(GridRunSpec(agent="sac", epochs=2, **tiny), tmp_path, resume=False)
-    spec_json = (run / "spec.json").read_text()
-    assert _worker((GridRunSpec(agent="sac", epochs=1, **tiny), tmp_path, "cpu", True, 1)) == str(run)
-    assert (run / "spec.json").read_text() == spec_json and json.loads(spec_json)["epochs"] == 2
-    with pytest.raises(ValueError, match="trained 2 epochs, more than the 1 asked for"):  # the loop itself refuses
-        run_gridworld(GridRunSpec(agent="sac", epochs=1, **tiny), tmp_path, resume=True)
