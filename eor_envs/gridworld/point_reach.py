@@ -15,10 +15,10 @@ beside it:
 The windows are found by binary search and their largest / smallest x' by sparse tables (O(1) per query,
 O(|P| log |P|) memory). Every decision is the float64 test |s - p| <= r per axis, as brute force computes it:
 searching ys for y -+ r rounds differently (by an ulp, e.g. for a state k unit steps from a non-dyadic start), so
-each window end is bracketed by a few ulps and settled by bisection on the test itself (|y - y'| is monotone in
-y' on each side of y, in floats too); and a state's own strip is checked on both sides, since a point's floor(x / r)
-may round it into the strip from just beyond r. Tests check lattices (ties at exactly r) and states k unit steps
-from their starts against brute force.
+each window end found by searchsorted is then moved by the test itself, a run of equal y' at a time (|y - y'| is
+monotone in y' on each side of y, in floats too); and a state's own strip is checked on both sides, since a
+point's floor(x / r) may round it into the strip from just beyond r. Tests check lattices (ties at exactly r) and
+states k unit steps from their starts against brute force.
 """
 
 from __future__ import annotations
