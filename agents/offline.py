@@ -243,6 +243,8 @@ def train_offline(spec: OfflineSpec, out_dir: str | Path = "runs/offline", devic
     from eor_envs.atomic import atomic_write_json
     from eor_envs.data import load_transitions
     from eor_envs.evaluation import eval_env_for_dataset, evaluate
+    from eor_envs.fingerprint import compare_fingerprints
+    from eor_envs.learned.datasets import transitions_content
 
     from .common.checkpoint import remove_outputs, save_checkpoint
     from .common.provenance import with_start
@@ -273,9 +275,21 @@ def train_offline(spec: OfflineSpec, out_dir: str | Path = "runs/offline", devic
     if old_sha is not None and old_sha != model_sha:  # e.g. the shipped model retrained in place
         raise ValueError(f"{run_dir} was trained in another learned model (sha256 {old_sha[:12]}..., now "
                          f"{(model_sha or 'none')[:12]}...); use another --out or --no-resume")
+    # The data it trains on, up to CPU rounding (a dataset rebuilt on another CPU kind continues the run; other
+    # data does not). Runs made before this was recorded have none to compare.
+    content = transitions_content(tr)
+    if isinstance(old.get("dataset_content"), dict):
+        try:
+            problems = compare_fingerprints(old["dataset_content"], content, spec.dataset_id)
+        except (KeyError, TypeError, ValueError) as err:
+            problems = [f"its spec.json's dataset_content is malformed ({err!r})"]
+        if problems:
+            raise ValueError(f"{run_dir} was trained on other data than {spec.dataset_id} holds now: "
+                             f"{'; '.join(problems)}; rebuild the dataset it used, or use another --out or --no-resume")
     # how each start computed it: device, threads, code, CPU (agents.common.provenance)
     meta = {**asdict(spec), "hyperparameters": hp, "eval_env": eval_env_for_dataset(spec.dataset_id), "device": device,
-            "model_sha256": model_sha, "computed_with": with_start(old.get("computed_with", []), device, threads)}
+            "model_sha256": model_sha, "dataset_content": content,
+            "computed_with": with_start(old.get("computed_with", []), device, threads)}
 
     def on_start(trainer_):  # once the checkpoint has loaded: a damaged one leaves the run's files as they were
         # A finished run's final files go when it starts over (MBPO drops checkpoint and metrics) or is extended,

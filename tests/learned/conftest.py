@@ -103,3 +103,27 @@ def _tiny_config():
 
 
 TINY_CONFIG = _tiny_config()
+
+
+# A tiny `eor train` run: 2 epochs of 5 updates, evaluated and probed briefly (tests of agents.offline).
+TINY_RUN = {"epochs": 2, "updates_per_epoch": 5, "eval_every": 1, "eval_episodes": 2, "hidden": 32,
+            "probe_starts": 4, "probe_horizon": 10}
+
+
+def tiny_offline_spec(algo: str, tiny_model, **kw):
+    """An OfflineSpec of `algo` on the tiny dataset (and the tiny model where it has one), `kw` overriding."""
+    from agents.offline import OfflineSpec
+
+    extra = {"num_rollouts": 16} if algo in ("ravl", "mopo", "mbpo", "oracle") else {}
+    if algo in ("ravl", "mopo", "mbpo"):
+        extra["model_path"] = str(tiny_model)
+    if algo in ("ravl", "edac", "sac-n"):
+        extra["num_critics"] = 3
+    return OfflineSpec(algo, DATASET_ID, **{**TINY_RUN, **extra, **kw})
+
+
+def metric_rows(run) -> list[dict]:
+    """A run's metrics.csv rows without its timings (which differ between identical runs)."""
+    import csv
+    with open(run / "metrics.csv", newline="") as f:
+        return [{k: v for k, v in r.items() if k not in ("wall_s", "cpu_s", "collect_s")} for r in csv.DictReader(f)]

@@ -7,26 +7,13 @@ import json
 
 import numpy as np
 import pytest
-import torch
 
-from agents.common.provenance import code_version, start_record
-from agents.mbpo import MBPO
 from agents.offline import ALGOS, TABLE5, OfflineSpec, final_scores, train_offline
 from eor_envs.evaluation import evaluate
 
-from .conftest import DATASET_ID
-
-TINY = {"epochs": 2, "updates_per_epoch": 5, "eval_every": 1, "eval_episodes": 2, "hidden": 32,
-        "probe_starts": 4, "probe_horizon": 10}
-
-
-def _spec(algo, tiny_model, **kw):
-    extra = {"num_rollouts": 16} if algo in ("ravl", "mopo", "mbpo", "oracle") else {}
-    if algo in ("ravl", "mopo", "mbpo"):
-        extra["model_path"] = str(tiny_model)
-    if algo in ("ravl", "edac", "sac-n"):
-        extra["num_critics"] = 3
-    return OfflineSpec(algo, DATASET_ID, **{**TINY, **extra, **kw})
+from .conftest import DATASET_ID, TINY_RUN
+from .conftest import metric_rows as _rows
+from .conftest import tiny_offline_spec as _spec
 
 
 @pytest.mark.parametrize("algo", ALGOS)
@@ -39,57 +26,6 @@ def test_every_algorithm_trains_and_writes_an_evaluable_policy(algo, dataset, ti
     meta = json.loads((run / "spec.json").read_text())
     assert meta["hyperparameters"]["dynamics"] == {"oracle": "true", "ravl": "model", "mopo": "model",
                                                    "mbpo": "model"}.get(algo, "none")
-
-
-def _rows(run):
-    import csv
-    with open(run / "metrics.csv", newline="") as f:
-        return [{k: v for k, v in r.items() if k not in ("wall_s", "cpu_s", "collect_s")} for r in csv.DictReader(f)]
-
-
-def test_same_seed_same_metrics_and_resume_extends(dataset, tiny_model, tmp_path, monkeypatch):
-    a = train_offline(_spec("mopo", tiny_model), tmp_path / "a")
-    b = train_offline(_spec("mopo", tiny_model), tmp_path / "b")
-    assert _rows(a) == _rows(b)
-    assert _rows(train_offline(_spec("mopo", tiny_model, seed=1), tmp_path / "b")) != _rows(a)
-    first_two, trained, real_epoch = (a / "metrics.csv").read_text(), [], MBPO.train_epoch
-    monkeypatch.setattr(MBPO, "train_epoch",
-                        lambda self, *args, **kw: trained.append((self.epoch + 1, (a / "policy.pt").exists()))
-                        or real_epoch(self, *args, **kw))
-    longer = train_offline(_spec("mopo", tiny_model, epochs=3), tmp_path / "a")  # same run dir, extended
-    assert longer == a and len(final_scores(a)) == 3
-    # from the checkpoint: only the new epoch was trained, with the 2-epoch policy.pt gone (a kill then leaves none)
-    assert trained == [(3, False)] and (a / "policy.pt").is_file()
-    assert (a / "metrics.csv").read_text().startswith(first_two)  # epochs 1-2's rows (timings too) kept
-    starts = json.loads((a / "spec.json").read_text())["computed_with"]  # resumed as started: one start listed
-    assert starts == [start_record("cpu", 1)] and starts[0]["code"] == code_version()
-    before = torch.get_num_threads()
-    try:
-        train_offline(_spec("mopo", tiny_model, epochs=4), tmp_path / "a", threads=2)  # another count: listed
-    finally:
-        torch.set_num_threads(before)  # the process's count, for the tests after this one
-    assert json.loads((a / "spec.json").read_text())["computed_with"] == [start_record("cpu", 1),
-                                                                         start_record("cpu", 2)]
-
-
-def test_a_damaged_checkpoint_leaves_the_runs_spec_json_as_it_was(dataset, tiny_model, tmp_path):
-    """spec.json (and a finished run's policy) change only once the checkpoint has loaded."""
-    run = train_offline(_spec("bc", tiny_model, epochs=1), tmp_path)
-    before = {n: (run / n).read_bytes() for n in ("spec.json", "policy.pt")}
-    (run / "checkpoint.pt").write_bytes(b"\x80junk")
-    with pytest.raises(ValueError, match="checkpoint.pt is damaged"):
-        train_offline(_spec("bc", tiny_model, epochs=2), tmp_path)
-    assert {n: (run / n).read_bytes() for n in before} == before
-
-
-def test_a_run_dir_with_other_settings_is_not_continued(dataset, tiny_model, tmp_path):
-    other = tmp_path / "elsewhere" / tiny_model.name  # another model file with the same name: same run name
-    other.parent.mkdir()
-    other.write_bytes(tiny_model.read_bytes())
-    train_offline(_spec("mbpo", tiny_model, epochs=1), tmp_path / "runs")
-    with pytest.raises(ValueError, match="other settings.*model_path"):
-        train_offline(_spec("mbpo", other, epochs=1), tmp_path / "runs")
-    train_offline(_spec("mbpo", other, epochs=1), tmp_path / "runs", resume=False)  # --no-resume starts over
 
 
 def test_defaults_follow_the_papers_tables():
@@ -134,7 +70,7 @@ def test_bad_settings_are_refused_with_the_reason(kw, match):
 
 def test_unbuilt_dataset_names_the_build_command(tmp_path):
     with pytest.raises(FileNotFoundError, match="eor datasets build"):
-        train_offline(OfflineSpec("bc", "eor/walker2d/medium-v0", **TINY), tmp_path)
+        train_offline(OfflineSpec("bc", "eor/walker2d/medium-v0", **TINY_RUN), tmp_path)
 
 
 def test_run_names_tag_what_differs_from_the_defaults():
@@ -156,49 +92,6 @@ def test_a_setting_given_at_its_default_is_the_default_run():
     assert explicit.run_name == "mopo_hopper-medium-v0_s0"
     table5 = OfflineSpec("ravl", "eor/hopper/medium-v0", num_critics=50, eta=100.0, rollout_length=1, real_ratio=0.5)
     assert table5.run_name == "ravl_hopper-medium-v0_s0"
-
-
-def test_a_resumed_run_refuses_a_changed_model_file_and_a_lost_spec(dataset, tiny_model, tmp_path):
-    model = tmp_path / "m.pt"
-    model.write_bytes(tiny_model.read_bytes())
-    run = train_offline(_spec("mbpo", model, epochs=1), tmp_path / "runs")
-    assert json.loads((run / "spec.json").read_text())["model_sha256"] is not None
-    model.write_bytes(tiny_model.read_bytes() + b"\0")  # retrained in place (here: any other bytes)
-    with pytest.raises(ValueError, match="trained in another learned model"):
-        train_offline(_spec("mbpo", model, epochs=2), tmp_path / "runs")
-    (run / "spec.json").unlink()
-    with pytest.raises(ValueError, match="no readable spec.json"):
-        train_offline(_spec("mbpo", model, epochs=2), tmp_path / "runs")
-    (run / "spec.json").write_text("[]")  # JSON, but not a spec: named, not an AttributeError
-    with pytest.raises(ValueError, match=r"no readable spec.json \(it holds a list, not a run's spec\)"):
-        train_offline(_spec("mbpo", model, epochs=2), tmp_path / "runs")
-
-
-def test_a_resumed_run_refuses_fewer_epochs_a_damaged_state_and_a_lost_log(dataset, tiny_model, tmp_path):
-    import torch
-
-    run = train_offline(_spec("mbpo", tiny_model, epochs=2), tmp_path)
-    with pytest.raises(ValueError, match="trained 2 epochs, more than the 1 asked for: ask for at least 2"):
-        train_offline(_spec("mbpo", tiny_model, epochs=1), tmp_path)  # once: "finished", spec.json saying 1
-    assert json.loads((run / "spec.json").read_text())["epochs"] == 2
-    metrics = (run / "metrics.csv").read_text()
-    (run / "metrics.csv").unlink()
-    with pytest.raises(ValueError, match="does not log the checkpoint's 2 epochs \\(it has 0 rows\\)"):
-        train_offline(_spec("mbpo", tiny_model, epochs=3), tmp_path)
-    (run / "metrics.csv").write_text(metrics)
-    ckpt = torch.load(run / "checkpoint.pt", weights_only=False)
-    torch.save({**ckpt, "mbpo": [1, 2]}, run / "checkpoint.pt")
-    with pytest.raises(ValueError, match="checkpoint.pt is damaged: it holds no MBPO state"):
-        train_offline(_spec("mbpo", tiny_model, epochs=3), tmp_path)
-
-
-def test_a_run_made_before_a_setting_existed_still_resumes(dataset, tiny_model, tmp_path):
-    run = train_offline(_spec("mbpo", tiny_model, epochs=1), tmp_path)
-    old = json.loads((run / "spec.json").read_text())
-    del old["manual_grad"]  # a spec.json written before the field was added
-    (run / "spec.json").write_text(json.dumps(old))
-    assert train_offline(_spec("mbpo", tiny_model, epochs=2), tmp_path) == run
-    assert len(final_scores(run)) == 2
 
 
 def test_cli_trains_and_reports_or_names_the_problem(dataset, tmp_path, capsys):
