@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import copy
 import hashlib
+import warnings
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -362,7 +363,11 @@ class SAC:
         if gen.numel() == self.generator.get_state().numel():
             self.generator.set_state(gen)
         else:  # saved on another device type (CPU Mersenne-Twister vs CUDA Philox state): no exact
-            # continuation exists; seed from the saved state so that loading stays deterministic.
+            # continuation exists; seed from the saved state so that loading stays deterministic, and say so.
+            warnings.warn(f"this state's policy-noise generator is another device type's ({gen.numel()} bytes, "
+                          f"{self.device.type} needs {self.generator.get_state().numel()}): sampling continues from "
+                          "a generator seeded from it, deterministically but not as the run would have gone on "
+                          "where it was saved", stacklevel=2)
             digest = hashlib.sha256(gen.cpu().numpy().tobytes()).digest()
             self.generator.manual_seed(int.from_bytes(digest[:8], "little") >> 1)
         self.num_updates = int(state["num_updates"])

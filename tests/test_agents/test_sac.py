@@ -175,8 +175,9 @@ def test_a_state_saved_on_another_device_type_loads_deterministically():
     state = a.state_dict()
     state["generator"] = torch.arange(16, dtype=torch.uint8)  # what a CUDA generator's get_state() looks like
     b, c = SAC(_cfg(), seed=1), SAC(_cfg(), seed=2)
-    b.load_state_dict(state)
-    c.load_state_dict(state)
+    for agent in (b, c):
+        with pytest.warns(UserWarning, match=r"another device type's \(16 bytes, cpu needs 5056\)"):
+            agent.load_state_dict(state)
     obs = np.zeros((4, 2))
     np.testing.assert_array_equal(b.act(obs, deterministic=False), c.act(obs, deterministic=False))
     np.testing.assert_array_equal(b.act(obs), a.act(obs))  # the weights came across
