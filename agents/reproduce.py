@@ -24,6 +24,8 @@ import multiprocessing as mp
 import signal
 from pathlib import Path
 
+from eor_envs.cli import refuse_unused
+
 from .gridworld import GridRunSpec, run_gridworld
 from .gridworld_report import summarize, write_report
 from .study_archive import ARCHIVED, archive_runs
@@ -111,6 +113,11 @@ def _finished_in(args) -> Path | None:
 
 _STUDY_FIXES = ("seeds", "epochs", "k", "hidden", "rollouts", "updates", "ravl_critics", "ravl_eta", "manual_grad",
                 "corl", "no_resume")
+# The flags each action reads (eor_envs.cli.refuse_unused): one given to an action that does not read it is refused.
+_TRAINS = ("preset", "agents", "jobs", "threads", "device", "out", *_STUDY_FIXES)
+READS = {"summarize": ("out",), "verdicts": ("out", "compare", "grid", "findings"),
+         "archive": ("out", "finished", "only"), "pending": ("out", "only", "finished_in", "threads", "jobs", "preset"),
+         "probe": (), "plot": ("figures",), "study": (*_TRAINS, "only", "finished_in"), "preset": _TRAINS}
 
 
 def run_study(args) -> int:
@@ -141,17 +148,24 @@ def reproduce_gridworld(args) -> int:
     modes = [name for name in ("summarize", "verdicts", "archive", "pending", "probe", "plot") if getattr(args, name)]
     if len(modes) > 1:  # each returns before the next is looked at: a second would be silently ignored
         raise SystemExit(f"--{' and --'.join(modes)} are separate actions: give one")
+    views = [name for name in ("compare", "grid", "findings") if getattr(args, name)]
+    if views and not args.verdicts:
+        raise SystemExit("--compare, --grid and --findings go with --verdicts (they show verdict counts)")
+    if len(views) > 1:
+        raise SystemExit(f"--{' and --'.join(views)} are views of --verdicts: give one")
+    if args.finished and not args.archive:
+        raise SystemExit("--finished goes with --archive DIR (it selects the runs to copy)")
+    if args.only and not (args.pending or args.archive or args.preset == "study"):
+        raise SystemExit("--only selects runs of --preset study (or of --pending or --archive)")
+    action = modes[0] if modes else "study" if args.preset == "study" else "preset"
+    if action != "study":  # (run_study names what it would ignore in its own words)
+        refuse_unused(args, f"--{action}" if modes else f"--preset {args.preset}", READS[action])
     reads_out = args.summarize or args.verdicts or args.archive or args.pending
     if reads_out and not args.pending and not out.is_dir():
         raise SystemExit(f"error: no run directory {out} (--out: where the runs to read are)")
     if args.summarize:
         print(summarize(out))
         return 0
-    views = [name for name in ("compare", "grid", "findings") if getattr(args, name)]
-    if views and not args.verdicts:
-        raise SystemExit("--compare, --grid and --findings go with --verdicts (they show verdict counts)")
-    if len(views) > 1:
-        raise SystemExit(f"--{' and --'.join(views)} are views of --verdicts: give one")
     if args.verdicts:
         from .study_findings import findings_table
         from .study_verdicts import compare_table, grid_tables, verdict_table
@@ -163,8 +177,6 @@ def reproduce_gridworld(args) -> int:
         except (FileNotFoundError, ValueError) as e:
             raise SystemExit(f"error: {e}") from None
         return 0
-    if args.finished and not args.archive:
-        raise SystemExit("--finished goes with --archive DIR (it selects the runs to copy)")
     if args.archive:
         names = None
         if args.only:  # study groups or run-name patterns, as for --preset study
@@ -184,8 +196,6 @@ def reproduce_gridworld(args) -> int:
         print(f"archived {len(runs)} run(s) from {out}/ into {args.archive}/ ({', '.join(ARCHIVED)})")
         return 0
     if args.only:
-        if not (args.pending or args.preset == "study"):
-            raise SystemExit("--only selects runs of --preset study (or of --pending)")
         from .gridworld_study import study_specs
         from .study_runner import select
 

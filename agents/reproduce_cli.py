@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from eor_envs.cli import count, directory, nonnegative
+from eor_envs.cli import count, directory, nonnegative, record_defaults
 
 from . import reproduce
 from .gridworld import AGENTS
@@ -103,3 +103,4 @@ def add_parser(subparsers, command: str) -> None:
     p.add_argument("--figures", metavar="DIR", default="runs/gridworld/plots",
                    help="where --plot writes (default runs/gridworld/plots)")
     p.set_defaults(func=reproduce.reproduce_gridworld)
+    record_defaults(p, sorted({d for dests in reproduce.READS.values() for d in dests}))

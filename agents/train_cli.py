@@ -20,12 +20,21 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from eor_envs.cli import count, directory, nonnegative, seed
+from eor_envs.cli import count, directory, nonnegative, record_defaults, refuse_unused, seed
 
 # `--corl` of `eor train` and `eor reproduce gridworld` (agents.sac.corl_options)
 CORL_HELP = ("CORL's EDAC details (the paper's base, appendix D): an update runs alpha -> actor -> critic instead of "
              "SAC's critic -> actor -> alpha, hidden biases start at 0.1 and the actor's heads near 0 "
              "(SACConfig(update_order='alpha-first', corl_init=True)); runs are tagged _corl")
+
+# The flags each action of `eor train` reads: one given to an action that does not read it is refused.
+TRAINING = ("seeds", "epochs", "updates", "rollouts", "k", "real_ratio", "critics", "eta", "manual_grad", "corl",
+            "penalty_coef", "model_path", "eval_every", "eval_episodes", "out", "device", "threads", "no_resume",
+            "probe_starts")
+READS = {"--probe": ("probe_starts", "json"), "--plot": ("figure",),
+         "--archive": ("archive_dir", "probe_starts", "eval_episodes"), "--summarize": ("archive_dir", "findings"),
+         "training": TRAINING}
+
 
 def add_parser(subparsers, command: str) -> None:
     from .offline import ALGOS
@@ -75,6 +84,7 @@ def add_parser(subparsers, command: str) -> None:
                    help="with --summarize: the README's MuJoCo findings checked over the archive "
                         "(agents.offline_findings)")
     p.set_defaults(func=_run)
+    record_defaults(p, sorted({d for dests in READS.values() for d in dests}))
 
 
 def _probe(args) -> int:
@@ -133,6 +143,10 @@ def _run(args) -> int:
                                    ("--summarize", args.summarize)) if on]
     if len(views) > 1:
         raise SystemExit(f"{' and '.join(views)} are separate commands: give one")
+    if views and (args.algo or args.dataset):
+        given = " and ".join(x for x, on in (("an algorithm", args.algo), ("--dataset", args.dataset)) if on)
+        raise SystemExit(f"{views[0]} is a command of its own (it trains nothing): {given} would be ignored")
+    refuse_unused(args, views[0] if views else "training an agent", READS[views[0] if views else "training"])
     if args.probe:
         return _probe(args)
     if args.archive or args.summarize:

@@ -77,6 +77,22 @@ def directory(text: str) -> str:
     return text
 
 
+def record_defaults(parser: argparse.ArgumentParser, dests) -> None:
+    """Keep the defaults of the flags `dests` in the parsed namespace (`args.flag_defaults`), so that a command
+    with several actions can refuse a flag its action does not read (`refuse_unused`)."""
+    parser.set_defaults(flag_defaults={d: parser.get_default(d) for d in dests})
+
+
+def refuse_unused(args: argparse.Namespace, action: str, reads) -> None:
+    """SystemExit naming every flag given (set to other than its default) that `action` does not read, instead of
+    ignoring it: `--epochs 70` beside a summary would otherwise look as if it changed what is shown."""
+    unused = [f"--{d.replace('_', '-')}" for d, default in args.flag_defaults.items()
+              if d not in reads and getattr(args, d) != default]
+    if unused:
+        raise SystemExit(f"{action} does not read {', '.join(unused)}: {'it' if len(unused) == 1 else 'they'} "
+                         "would be ignored")
+
+
 # What a user's bad input raises deep inside a command (a file that is not a checkpoint, a results file
 # without a field, an output path that is a directory, a policy of the wrong input size): main() prints its
 # message as the command's error instead of a traceback; EOR_TRACEBACK=1 shows the traceback.

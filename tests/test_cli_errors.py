@@ -210,3 +210,33 @@ def test_ravl_flags_without_ravl_are_refused_not_ignored(tmp_path, capsys):
     assert main(["reproduce", "gridworld", "--agents", "sac", "--ravl-eta", "5", "--out", str(tmp_path)]) == 2
     assert "--ravl-eta: --agents sac runs no RAVL, so it would be ignored" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["reproduce", "gridworld", "--summarize", "--grid"], "--compare, --grid and --findings go with --verdicts"),
+    (["reproduce", "gridworld", "--summarize", "--epochs", "70"], "--summarize does not read --epochs: it would"),
+    (["reproduce", "gridworld", "--probe", "r", "--figures", "f"], "--probe does not read --figures"),
+    (["reproduce", "gridworld", "--plot", "r", "--seeds", "3", "--k", "5"], "--plot does not read --k, --seeds: they"),
+    (["reproduce", "gridworld", "--verdicts", "--preset", "paper"], "--verdicts does not read --preset"),
+    (["reproduce", "gridworld", "--figures", "f"], "--preset demo does not read --figures"),
+    (["train", "--summarize", "--epochs", "70"], "--summarize does not read --epochs: it would be ignored"),
+    (["train", "--probe", "r", "--out", "o"], "--probe does not read --out"),
+    (["train", "--plot", "r", "--probe-starts", "5"], "--plot does not read --probe-starts"),
+    (["train", "--archive", "r", "--figure", "f.png"], "--archive does not read --figure"),
+    (["train", "bc", "--dataset", "eor/hopper/medium-v0", "--archive-dir", "a"],
+     "training an agent does not read --archive-dir"),
+    (["train", "ravl", "--summarize"], "--summarize is a command of its own (it trains nothing): an algorithm"),
+])
+def test_a_flag_its_action_does_not_read_is_refused_not_ignored(tmp_path, monkeypatch, capsys, argv, message):
+    monkeypatch.chdir(tmp_path)  # relative paths above: nothing may appear here
+    assert main(argv) == 2
+    assert message in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
+
+
+def test_a_flag_given_at_its_default_is_not_refused(tmp_path, capsys):
+    """Only a value other than the default counts as given: `--out` at its default beside --summarize reads it."""
+    (tmp_path / "runs").mkdir()
+    assert main(["reproduce", "gridworld", "--summarize", "--out", str(tmp_path / "runs"), "--preset", "demo"]) == 0
+    assert main(["train", "--summarize", "--archive-dir", str(tmp_path / "none"), "--epochs", "50"]) == 2
+    assert "--summarize: no archive at" in capsys.readouterr().err
