@@ -82,6 +82,15 @@ class GridRunSpec:
     def env_id(self) -> str:
         return ENV_IDS.get(self.k, "eor/GridWorldRollout-v0")
 
+    @property
+    def env_kwargs(self) -> dict:
+        """What `gym.make(env_id, **env_kwargs)` needs beyond the id: a k without a registered variant, another
+        goal. Recorded beside env_id, which alone would hide them."""
+        kwargs = {} if self.k in ENV_IDS else {"rollout_length": self.k}
+        if self.goal != _DEFAULTS["goal"]:
+            kwargs["goal"] = self.goal
+        return kwargs
+
     def variant_tags(self) -> list[tuple[str, str]]:
         """(run-name suffix, table label suffix) for each field away from the study's defaults."""
         tags = []
@@ -120,7 +129,7 @@ class GridRunSpec:
 
     @classmethod
     def from_json(cls, d: dict) -> GridRunSpec:
-        """The spec from a run's spec.json (which also holds label, env_id and device)."""
+        """The spec from a run's spec.json (which also holds label, env_id, env_kwargs and device)."""
         names = {f.name for f in fields(cls)}
         kw = {k: v for k, v in d.items() if k in names}
         if "goal" in kw:
@@ -141,10 +150,8 @@ _DEFAULTS = {f.name: f.default for f in fields(GridRunSpec)}
 
 
 def make_env(spec: GridRunSpec):
-    kwargs = {} if spec.k in ENV_IDS else {"rollout_length": spec.k}
-    if spec.goal != _DEFAULTS["goal"]:
-        kwargs["goal"] = spec.goal
-    return gym.make_vec(spec.env_id, num_envs=spec.num_rollouts, vectorization_mode="vector_entry_point", **kwargs)
+    return gym.make_vec(spec.env_id, num_envs=spec.num_rollouts, vectorization_mode="vector_entry_point",
+                        **spec.env_kwargs)
 
 
 def sac_config_for(spec: GridRunSpec, device: str = "cpu") -> SACConfig:
@@ -184,7 +191,7 @@ def run_gridworld(spec: GridRunSpec, out_dir: str | Path, device: str = "cpu", r
         # to more epochs, or started over, is never taken for finished; then this start's spec.json.
         remove_outputs(run_dir, "history.pt", "policy.pt", "critics.pt")
         atomic_write_json(run_dir / "spec.json", {**asdict(spec), "label": spec.label, "env_id": spec.env_id,
-                                                  "device": device, "threads": threads,
+                                                  "env_kwargs": spec.env_kwargs, "device": device, "threads": threads,
                                                   "computed_with": computed_with}, indent=1)
 
     t0, c0 = time.time(), time.process_time()
@@ -205,8 +212,8 @@ def run_gridworld(spec: GridRunSpec, out_dir: str | Path, device: str = "cpu", r
     state_holder = _DiagState(diag, extra)
     trainer.run(run_dir, on_epoch=state_holder.wrap(on_epoch), resume=resume, extra_state=extra, on_start=on_start)
     state_holder.sync()
-    save_checkpoint(run_dir / "policy.pt", agent.policy_file(gym_id=spec.env_id, epoch=trainer.epoch,
-                                                             run=spec.run_name))
+    save_checkpoint(run_dir / "policy.pt", agent.policy_file(gym_id=spec.env_id, env_kwargs=spec.env_kwargs,
+                                                             epoch=trainer.epoch, run=spec.run_name))
     # The final critics without the buffer (checkpoint.pt is ~100 MB): `--probe` on an archived run reads these.
     save_checkpoint(run_dir / "critics.pt", agent.networks_file(epoch=trainer.epoch, run=spec.run_name))
     save_checkpoint(run_dir / "history.pt", {"history": diag.history, "spec": asdict(spec),

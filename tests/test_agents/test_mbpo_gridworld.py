@@ -289,6 +289,21 @@ def test_a_run_ships_its_final_policy_apart_from_the_checkpoint(tmp_path):
     assert (run / "policy.pt").stat().st_size < (run / "checkpoint.pt").stat().st_size / 10
 
 
+def test_a_run_records_the_env_it_trained_in_by_id_and_kwargs(tmp_path):
+    """k = 3 has no registered variant: env_id alone (the k = 10 env's) would hide it."""
+    import gymnasium as gym
+    import torch
+
+    spec = GridRunSpec(agent="sac", epochs=1, **{**TINY, "k": 3}, goal=(2.0, 6.0))
+    run = run_gridworld(spec, tmp_path, resume=False)
+    meta = json.loads((run / "spec.json").read_text())
+    assert meta["env_kwargs"] == {"rollout_length": 3, "goal": [2.0, 6.0]}
+    assert torch.load(run / "policy.pt", weights_only=False)["env_kwargs"] == {"rollout_length": 3, "goal": (2.0, 6.0)}
+    env = gym.make_vec(meta["env_id"], num_envs=2, vectorization_mode="vector_entry_point", **meta["env_kwargs"])
+    assert env.rollout_length == 3 and tuple(env.dynamics.params.goal) == (2.0, 6.0)
+    assert GridRunSpec(agent="sac", k=5).env_kwargs == {}  # the registered K5 variant says it by its id
+
+
 def test_a_run_records_its_thread_count_and_repeats_at_it(tmp_path):
     """`eor reproduce gridworld --threads 2`: spec.json says how the run was computed, and the same count
     gives the same metrics (between counts RAVL's last bits may differ, so no claim is made there)."""
