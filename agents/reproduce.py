@@ -120,15 +120,7 @@ READS = {"summarize": ("out",), "verdicts": ("out", "compare", "grid", "findings
          "probe": (), "plot": ("figures",), "study": (*_TRAINS, "only", "finished_in"), "preset": _TRAINS}
 
 
-def run_study(args) -> int:
-    # The study's settings are its run list (agents/gridworld_study.py): a flag that would change a run is refused
-    # rather than ignored.
-    given = [f"--{f.replace('_', '-')}" for f in _STUDY_FIXES if getattr(args, f) not in (None, False)]
-    if args.agents != "sac,oracle,ravl":
-        given.append("--agents")
-    if given:
-        raise SystemExit(f"--preset study runs its own list of settings; {', '.join(given)} would be ignored "
-                         "(select runs with --only; start a run over by deleting its directory)")
+def run_study(args) -> int:  # (its flags checked by check_flags)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     print(f"eor reproduce gridworld --preset study: {args.jobs} worker(s) of {args.threads} thread(s) into {out}/ "
@@ -141,10 +133,8 @@ def run_study(args) -> int:
     return 0
 
 
-def reproduce_gridworld(args) -> int:
-    from .gridworld_plots import load_runs
-
-    out = Path(args.out)
+def check_flags(args) -> None:
+    """SystemExit naming two actions at once, or a flag the chosen action does not read (before any work)."""
     modes = [name for name in ("summarize", "verdicts", "archive", "pending", "probe", "plot") if getattr(args, name)]
     if len(modes) > 1:  # each returns before the next is looked at: a second would be silently ignored
         raise SystemExit(f"--{' and --'.join(modes)} are separate actions: give one")
@@ -158,8 +148,23 @@ def reproduce_gridworld(args) -> int:
     if args.only and not (args.pending or args.archive or args.preset == "study"):
         raise SystemExit("--only selects runs of --preset study (or of --pending or --archive)")
     action = modes[0] if modes else "study" if args.preset == "study" else "preset"
-    if action != "study":  # (run_study names what it would ignore in its own words)
-        refuse_unused(args, f"--{action}" if modes else f"--preset {args.preset}", READS[action])
+    if action == "study":
+        # The study's settings are its run list (agents/gridworld_study.py): a flag that would change a run is
+        # refused rather than ignored.
+        given = [f"--{f.replace('_', '-')}" for f in _STUDY_FIXES if getattr(args, f) not in (None, False)]
+        if args.agents != "sac,oracle,ravl":
+            given.append("--agents")
+        if given:
+            raise SystemExit(f"--preset study runs its own list of settings; {', '.join(given)} would be ignored "
+                             "(select runs with --only; start a run over by deleting its directory)")
+    refuse_unused(args, f"--{action}" if modes else f"--preset {args.preset}", READS[action])
+
+
+def reproduce_gridworld(args) -> int:
+    from .gridworld_plots import load_runs
+
+    out = Path(args.out)
+    check_flags(args)
     reads_out = args.summarize or args.verdicts or args.archive or args.pending
     if reads_out and not args.pending and not out.is_dir():
         raise SystemExit(f"error: no run directory {out} (--out: where the runs to read are)")

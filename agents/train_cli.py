@@ -132,9 +132,8 @@ def _archive(args) -> int:
     return 0
 
 
-def _run(args) -> int:
-    from .offline import OfflineSpec, final_scores, train_offline
-
+def check_flags(args) -> None:
+    """SystemExit naming a flag the chosen action does not read, or two actions at once (before any work)."""
     if args.findings and not args.summarize:
         raise SystemExit("--findings goes with --summarize")
     if args.json and not args.probe:
@@ -147,6 +146,12 @@ def _run(args) -> int:
         given = " and ".join(x for x, on in (("an algorithm", args.algo), ("--dataset", args.dataset)) if on)
         raise SystemExit(f"{views[0]} is a command of its own (it trains nothing): {given} would be ignored")
     refuse_unused(args, views[0] if views else "training an agent", READS[views[0] if views else "training"])
+
+
+def _run(args) -> int:
+    from .offline import OfflineSpec, final_scores, train_offline
+
+    check_flags(args)
     if args.probe:
         return _probe(args)
     if args.archive or args.summarize:

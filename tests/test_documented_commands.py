@@ -107,3 +107,35 @@ def test_flags_are_checked_against_the_subcommand_they_follow():
     assert problems("eor datasets build --force") == []
     assert problems("eor datasets list/build/verify/info") == []
     assert problems("eor datasets --force") != []  # --force belongs to `build`, not to `datasets`
+
+
+def _action_checks() -> dict:
+    from agents import reproduce, train_cli
+    return {"train": train_cli.check_flags, "reproduce": reproduce.check_flags}
+
+
+@pytest.mark.parametrize("page, line, command", [c for c in _cases() if c.values[2].split()[1:2] in (["train"],
+                                                                                                       ["reproduce"])])
+def test_a_documented_command_gives_its_action_only_flags_it_reads(page, line, command):
+    """`eor train` and `eor reproduce` refuse a flag their action would ignore: no page may show one. Commands
+    whose placeholders do not parse (`eor train ALGO ...`) are checked for their flags' names above only."""
+    words = shlex.split(command)[1:]
+    try:
+        args = build_parser(words[:1]).parse_args(words)
+    except SystemExit:
+        pytest.skip("placeholders that do not parse")
+    _action_checks()[words[0]](args)  # SystemExit names the flag
+
+
+def test_the_action_check_sees_the_documented_commands():
+    """Most of the pages' train/reproduce commands parse (else the test above would check nothing)."""
+    checked = 0
+    for case in _cases():
+        words = shlex.split(case.values[2])[1:]
+        if words[:1] in (["train"], ["reproduce"]):
+            try:
+                build_parser(words[:1]).parse_args(words)
+                checked += 1
+            except SystemExit:
+                pass
+    assert checked >= 30, checked
