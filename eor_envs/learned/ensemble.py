@@ -14,6 +14,7 @@ from __future__ import annotations
 import copy
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from torch import nn
 from torch.nn import functional as F
@@ -120,10 +121,13 @@ class GaussianEnsemble(nn.Module):
         self.input_std.copy_(std)
 
     def set_elites(self, elites) -> None:
-        elites = torch.as_tensor(elites, dtype=torch.long)
-        if elites.shape != (self.config.num_elites,) or len(set(elites.tolist())) != len(elites):
-            raise ValueError(f"elites must be {self.config.num_elites} distinct member indices, got {elites}")
-        self.elites.copy_(elites)
+        e = np.asarray(elites.cpu() if isinstance(elites, torch.Tensor) else elites)
+        m = self.config.num_members
+        if (e.dtype.kind not in "iu" or e.shape != (self.config.num_elites,) or len(set(e.tolist())) != len(e)
+                or (len(e) and not (0 <= e.min() and e.max() < m))):  # (-1 would index the last member)
+            raise ValueError(f"elites must be {self.config.num_elites} distinct member indices in [0, {m}), "
+                             f"got {e.tolist()}")
+        self.elites.copy_(torch.as_tensor(e, dtype=torch.long))
 
     def _bound_logvar(self, out: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         d = self.config.target_dim
@@ -178,9 +182,14 @@ class InferenceForward:
     on CPU; fusing them was measured 1.4x (fp32) to 1.8x (bf16) faster than batched bmm + add + SiLU.
     One linear per member and layer, on weights transposed once here. Falls back to the model's own
     forward where that op is missing. Outputs match `model.forward` to float rounding.
+
+    A snapshot of `model` as it is when built (weights, standardizer, bounds; the dynamics copy the elites
+    likewise): later edits to the model reach neither path, rather than the fused path's copied weights
+    meeting a live standardizer.
     """
 
     def __init__(self, model: GaussianEnsemble, dtype: torch.dtype = torch.float32):
+        model = copy.deepcopy(model)
         self.model, self.dtype = model, dtype
         if dtype == torch.bfloat16:
             warn_if_bf16_emulated(next(model.parameters()).device, "a learned model with dtype='bfloat16'")
@@ -191,7 +200,6 @@ class InferenceForward:
             self.biases = [[layer.bias[e, 0].contiguous().to(dtype) for e in range(model.config.num_members)]
                            for layer in model.layers]
         if not self.fused and dtype != torch.float32:
-            self.model = copy.deepcopy(model)
             for layer in self.model.layers:
                 layer.to(dtype)
 

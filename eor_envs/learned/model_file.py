@@ -15,6 +15,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from ..atomic import atomic_torch_save
@@ -46,10 +47,28 @@ def save_model(path: str | os.PathLike, model: GaussianEnsemble, dataset_id: str
     """Write `model` with its provenance. `weight_dtype=torch.float16` halves the file (for shipping)."""
     if not dataset_id or not dataset_checksum:
         raise ValueError("a saved model must record the dataset id and checksum it was trained on")
-    state = {k: (v.to(weight_dtype) if v.is_floating_point() else v) for k, v in model.state_dict().items()}
+    # Only the layers in `weight_dtype`: the standardizer and the log-variance bounds stay float32 (an input std
+    # below ~3e-8 is 0 in float16, which would make every prediction NaN), and they are a few numbers.
+    state = {k: (v.to(weight_dtype) if v.is_floating_point() and k.startswith("layers.") else v)
+             for k, v in model.state_dict().items()}
     atomic_torch_save({"format": MODEL_FORMAT, "config": model.config.to_dict(), "state_dict": state,
                        "dataset_id": str(dataset_id), "dataset_checksum": str(dataset_checksum),
-                       "dataset_content": dataset_content, "info": dict(info or {})}, path)
+                       "dataset_content": _plain(dataset_content, "dataset_content"),
+                       "info": _plain(dict(info or {}), "info")}, path)
+
+
+def _plain(value, name: str):
+    """`value` in JSON's types (NumPy scalars and arrays as Python numbers and lists): load_model reads with
+    weights_only=True, which refuses NumPy objects, so a file holding one could be written but not read."""
+    def default(obj):
+        if isinstance(obj, np.ndarray | np.generic):
+            return obj.tolist()
+        raise TypeError(f"{name} holds a {type(obj).__name__} ({obj!r}): give numbers, strings, lists or dicts")
+
+    try:
+        return json.loads(json.dumps(value, default=default))
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"cannot save the model: {err}") from None
 
 
 def load_model(path: str | os.PathLike) -> SavedModel:
@@ -70,6 +89,7 @@ def load_model(path: str | os.PathLike) -> SavedModel:
     try:  # a file of the right format whose fields are not what save_model writes: damaged, or not ours
         model = GaussianEnsemble(EnsembleConfig.from_dict(blob["config"]))
         model.load_state_dict({k: (v.float() if v.is_floating_point() else v) for k, v in blob["state_dict"].items()})
+        model.set_elites(model.elites.clone())  # checked: distinct indices of members
         content = blob.get("dataset_content") or _shipped_content().get(blob["dataset_checksum"])
         saved = SavedModel(model=model.eval(), dataset_id=blob["dataset_id"], dataset_checksum=blob["dataset_checksum"],
                            info=blob["info"], path=path, dataset_content=content)

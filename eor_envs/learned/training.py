@@ -47,9 +47,19 @@ class TrainConfig:
     seed: int = 0
 
     def __post_init__(self):
-        if self.lr <= 0 or self.batch_size < 1 or self.patience < 1:
-            raise ValueError(f"invalid TrainConfig: lr={self.lr}, batch_size={self.batch_size}, "
-                             f"patience={self.patience}")
+        from ..rollout import check_count, check_number
+
+        # Each a checked count or finite number: a threshold >= 1 would compare against NaN in the first epoch and
+        # return the initial weights, one < 0 would never stop; NaN lr, 2.5 epochs ... would pass a bare comparison.
+        check_number(self.lr, "TrainConfig.lr", low=0.0, open_low=True)
+        check_number(self.improvement_threshold, "TrainConfig.improvement_threshold", low=0.0, high=1.0,
+                     open_high=True)
+        check_number(self.logvar_bound_coef, "TrainConfig.logvar_bound_coef", low=0.0)
+        for name in ("batch_size", "patience", "max_holdout", "num_members", "num_elites"):
+            check_count(getattr(self, name), f"TrainConfig.{name}")
+        check_count(self.seed, "TrainConfig.seed", minimum=0)
+        if self.max_epochs is not None:
+            check_count(self.max_epochs, "TrainConfig.max_epochs")
         if not 0.0 < self.holdout_fraction < 1.0 or self.max_holdout < 1:
             raise ValueError(f"holdout_fraction must be in (0, 1) and max_holdout >= 1, got "
                              f"{self.holdout_fraction}, {self.max_holdout}")
@@ -90,10 +100,15 @@ def make_training_arrays(transitions: dict[str, np.ndarray]) -> tuple[np.ndarray
     for key in ("observations", "actions", "rewards", "next_observations"):
         if key not in transitions:
             raise ValueError(f"transitions lack {key!r} (have {sorted(transitions)})")
-    obs = np.asarray(transitions["observations"], dtype=np.float64)
-    act = np.asarray(transitions["actions"], dtype=np.float64)
-    nxt = np.asarray(transitions["next_observations"], dtype=np.float64)
-    rew = np.asarray(transitions["rewards"], dtype=np.float64).reshape(-1, 1)
+    from ..rollout import real_array
+
+    obs, act, nxt, rew = (real_array(transitions[k], f"transitions[{k!r}]", np.float64)
+                          for k in ("observations", "actions", "next_observations", "rewards"))
+    if rew.ndim == 2 and rew.shape[1] == 1:
+        rew = rew[:, 0]
+    if rew.ndim != 1:  # (a reshape would read [n, 2] rewards as 2n transitions' worth)
+        raise ValueError(f"rewards must be [n] or [n, 1], got shape {rew.shape}")
+    rew = rew[:, None]
     if not (obs.ndim == act.ndim == nxt.ndim == 2 and len(obs) == len(act) == len(nxt) == len(rew)):
         raise ValueError(f"inconsistent transition shapes: obs {obs.shape}, act {act.shape}, "
                          f"next_obs {nxt.shape}, rew {rew.shape}")
@@ -140,7 +155,8 @@ def train_ensemble(transitions: dict[str, np.ndarray], config: TrainConfig = Tra
     n_hold = min(int(config.holdout_fraction * n), config.max_holdout)
     if n_hold < 1 or n - n_hold < 1:
         raise ValueError(f"need enough transitions for a held-out split and a training set, got {n}")
-    obs_dim, act_dim = transitions["observations"].shape[1], transitions["actions"].shape[1]
+    obs_dim = targets.shape[1] - 1
+    act_dim = inputs.shape[1] - obs_dim
     ens_cfg = config.ensemble_config(obs_dim, act_dim)
     identity = {"config": config.to_dict(), "num_transitions": n, **(identity or {})}
 
@@ -190,11 +206,13 @@ def train_ensemble(transitions: dict[str, np.ndarray], config: TrainConfig = Tra
                 optimizer.step()
             train_time += time.perf_counter() - t0
             mse, nll = holdout_scores(model, hold_x, hold_y)
-            never = ~np.isfinite(mse) & ~np.isfinite(best_mse)  # diverged before any finite epoch
-            if never.any():  # nothing would "improve" and the member's initial weights would be returned
-                raise ValueError(f"held-out MSE is not finite at epoch {epoch} (members "
-                                 f"{np.flatnonzero(never).tolist()} never had a finite one): training diverged; "
-                                 "try a lower lr")
+            # A member that diverges (at any epoch) is an error: before its first finite epoch nothing would
+            # "improve" and its initial weights would be returned; after it, its NaN has spread through the
+            # log-variance bounds all members share, which no member's snapshot restores.
+            bad = ~(np.isfinite(mse) & np.isfinite(nll))
+            if bad.any():
+                raise ValueError(f"held-out MSE is not finite at epoch {epoch} (members {np.flatnonzero(bad).tolist()}"
+                                 "): training diverged; try a lower lr")
             improved = mse < best_mse * (1.0 - config.improvement_threshold)
             mask = torch.from_numpy(improved)
             for p, best in zip(model.member_parameters(), best_params, strict=True):
