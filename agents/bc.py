@@ -21,6 +21,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import torch
 
+from eor_envs.hardware import check_torch_device
+
 from .common.checkpoint import refuse_config_changes
 from .common.networks import TanhGaussianActor
 
@@ -41,6 +43,7 @@ class BCConfig:
             raise ValueError(f"invalid BCConfig: {self}")
         if self.lr <= 0 or self.batch_size < 1 or not self.max_action > 0:
             raise ValueError(f"invalid BCConfig: {self}")
+        check_torch_device(self.device)
 
 
 class BC:

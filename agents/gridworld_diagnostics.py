@@ -95,7 +95,7 @@ class GridWorldDiagnostics:
             # later extended past it then draws the same numbers from self.rng as a run trained that far at once
             # (it also keeps that epoch's extra measurement, which the other has not).
             off_grid = epoch % self.every != 0 and epoch != 1
-            rng = np.random.default_rng(derive_seed(self.seed, f"last_epoch_{epoch}")) if off_grid else self.rng
+            rng = np.random.default_rng(derive_seed(self.seed, "last_epoch", epoch)) if off_grid else self.rng
             out.update(self.q_errors(agent, arrays["next_obs"], edge, epoch, rng))
             self.history["diag_epochs"].append(epoch)
             if trainer.last_trajectories is not None:

@@ -45,13 +45,19 @@ def load_run_agent(run_dir: str | Path) -> tuple[SAC, dict, int]:
     spec_path = run_dir / "spec.json"
     if not spec_path.is_file():
         raise FileNotFoundError(f"{run_dir} is not a grid-world run directory (no spec.json)")
+    spec = read_json(spec_path)
+    if not isinstance(spec, dict):
+        raise ValueError(f"{spec_path} holds a {type(spec).__name__}, not a run's spec")
+    if "dataset_id" in spec:
+        raise ValueError(f"{run_dir} is an `eor train` run of {spec['dataset_id']}, not a grid-world run: "
+                         "`eor train --probe` reads it")
     if not (run_dir / "checkpoint.pt").is_file() and (run_dir / "critics.pt").is_file():
         state = _load(run_dir / "critics.pt")  # a finished (or archived) run's final networks
         try:
             agent = SAC.from_networks_file(state)
         except ValueError as e:
             raise ValueError(f"{run_dir / 'critics.pt'}: {e}") from None
-        return agent, read_json(spec_path), int(state["meta"]["epoch"])
+        return agent, spec, int(state["meta"]["epoch"])
     if not (run_dir / "checkpoint.pt").is_file():
         raise FileNotFoundError(f"{run_dir} has no checkpoint.pt or critics.pt, which hold the critics --probe reads "
                                 f"(runs archived before 2026-12-17 keep only their policy): probe the run's "
@@ -59,7 +65,7 @@ def load_run_agent(run_dir: str | Path) -> tuple[SAC, dict, int]:
     state = _load(run_dir / "checkpoint.pt")
     if not isinstance(state, dict) or "agent" not in state.get("mbpo", {}):
         raise ValueError(f"{run_dir / 'checkpoint.pt'} is not a grid-world run checkpoint (no mbpo.agent)")
-    return SAC.from_state_dict(state["mbpo"]["agent"]), read_json(spec_path), int(state["mbpo"]["epoch"])
+    return SAC.from_state_dict(state["mbpo"]["agent"]), spec, int(state["mbpo"]["epoch"])
 
 
 def probe(agent: SAC, params: GridWorldParams, fractions=FRACTIONS) -> dict[str, np.ndarray]:

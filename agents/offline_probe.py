@@ -189,6 +189,11 @@ def probe_run(run_dir: str | Path, starts: int = 1000, horizon: int = 500, seed:
 
     run_dir = Path(run_dir)
     spec = read_json(run_dir / "spec.json")
+    if not isinstance(spec, dict):
+        raise ValueError(f"{run_dir / 'spec.json'} holds a {type(spec).__name__}, not a run's spec")
+    if "dataset_id" not in spec:
+        other = " (a grid-world run: `eor reproduce gridworld --probe` reads it)" if "k" in spec else ""
+        raise ValueError(f"{run_dir} is not an `eor train` run: its spec.json names no dataset_id{other}")
     if spec.get("algo") == "bc":
         raise ValueError(f"{run_dir} is a BC run: it has no critic to probe")
     if not (run_dir / "checkpoint.pt").is_file() and (run_dir / "critics.pt").is_file():

@@ -116,7 +116,7 @@ _STUDY_FIXES = ("seeds", "epochs", "k", "hidden", "rollouts", "updates", "ravl_c
 # The flags each action reads (eor_envs.cli.refuse_unused): one given to an action that does not read it is refused.
 _TRAINS = ("preset", "agents", "jobs", "threads", "device", "out", *_STUDY_FIXES)
 READS = {"summarize": ("out",), "verdicts": ("out", "compare", "grid", "findings"),
-         "archive": ("out", "finished", "only"), "pending": ("out", "only", "finished_in", "threads", "jobs", "preset"),
+         "archive": ("out", "finished", "only"), "pending": ("out", "only", "finished_in", "threads", "jobs"),
          "probe": (), "plot": ("figures",), "study": (*_TRAINS, "only", "finished_in"), "preset": _TRAINS}
 
 
@@ -157,7 +157,8 @@ def check_flags(args) -> None:
         if given:
             raise SystemExit(f"--preset study runs its own list of settings; {', '.join(given)} would be ignored "
                              "(select runs with --only; start a run over by deleting its directory)")
-    refuse_unused(args, f"--{action}" if modes else f"--preset {args.preset}", READS[action])
+    reads = READS[action] + (("preset",) if action == "pending" and args.preset == "study" else ())  # its runs'
+    refuse_unused(args, f"--{action}" if modes else f"--preset {args.preset}", reads)
 
 
 def reproduce_gridworld(args) -> int:

@@ -41,7 +41,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from eor_envs.hardware import warn_if_bf16_emulated
+from eor_envs.hardware import check_torch_device, warn_if_bf16_emulated
 from eor_envs.rollout import check_count, check_number
 
 from .common.checkpoint import refuse_config_changes
@@ -97,13 +97,7 @@ class SACConfig:
         for name in ("auto_alpha", "autocast_bf16", "manual_critic_grad", "corl_init"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
-        try:
-            torch.device(self.device)
-        except (RuntimeError, TypeError) as err:
-            raise ValueError(f"device must be a torch device such as 'cpu' or 'cuda', got {self.device!r}") from err
-        if torch.device(self.device).type == "cuda" and not torch.cuda.is_available():  # else an AssertionError deep
-            raise ValueError(f"device {self.device!r}: this torch sees no CUDA device (a CPU build, or no GPU); "
-                             "use --device cpu")
+        check_torch_device(self.device)
         if self.manual_critic_grad and self.autocast_bf16:
             raise ValueError("manual_critic_grad computes in fp32: it cannot be combined with autocast_bf16")
 
@@ -331,9 +325,10 @@ class SAC:
 
     @classmethod
     def from_state_dict(cls, state: dict, device: str = "cpu") -> SAC:
-        """An agent restored from `state_dict()` (as a checkpoint holds it), built from the config it carries."""
+        """An agent restored from `state_dict()` (as a checkpoint holds it), built from the config it carries, for
+        inspection: a generator state of another device type is reseeded without a warning."""
         agent = cls(SACConfig(**{**state["config"], "device": device}), seed=0)
-        agent.load_state_dict(state)
+        agent.load_state_dict(state, warn_generator=False)
         return agent
 
     def state_dict(self) -> dict:
@@ -346,7 +341,9 @@ class SAC:
             "num_updates": self.num_updates,
         }
 
-    def load_state_dict(self, state: dict) -> None:
+    def load_state_dict(self, state: dict, warn_generator: bool = True) -> None:
+        """`warn_generator`: warn when the policy-noise generator must be reseeded (a state saved on another
+        device type); off for an agent loaded to be inspected (probes), which samples nothing to continue."""
         # Optimizers keep the loaded tensors themselves (no copy when dtype/device match): copy first so
         # that two agents never share Adam moments.
         refuse_config_changes("SAC config", state["config"], self.config, ignore=("device",))
@@ -364,10 +361,11 @@ class SAC:
             self.generator.set_state(gen)
         else:  # saved on another device type (CPU Mersenne-Twister vs CUDA Philox state): no exact
             # continuation exists; seed from the saved state so that loading stays deterministic, and say so.
-            warnings.warn(f"this state's policy-noise generator is another device type's ({gen.numel()} bytes, "
-                          f"{self.device.type} needs {self.generator.get_state().numel()}): sampling continues from "
-                          "a generator seeded from it, deterministically but not as the run would have gone on "
-                          "where it was saved", stacklevel=2)
+            if warn_generator:
+                warnings.warn(f"this state's policy-noise generator is another device type's ({gen.numel()} bytes, "
+                              f"{self.device.type} needs {self.generator.get_state().numel()}): sampling continues "
+                              "from a generator seeded from it, deterministically but not as the run would have gone "
+                              "on where it was saved", stacklevel=2)
             digest = hashlib.sha256(gen.cpu().numpy().tobytes()).digest()
             self.generator.manual_seed(int.from_bytes(digest[:8], "little") >> 1)
         self.num_updates = int(state["num_updates"])

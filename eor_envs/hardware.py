@@ -23,6 +23,19 @@ def cpu_has_native_bf16() -> bool:
         return False
 
 
+def check_torch_device(device) -> torch.device:
+    """`device` as a torch.device this torch can use, else ValueError naming it: a malformed name, or CUDA on a CPU
+    build or a machine without a GPU (which torch reports as an AssertionError deep in the first tensor op)."""
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError) as err:
+        raise ValueError(f"device must be a torch device such as 'cpu' or 'cuda', got {device!r}") from err
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"device {device!r}: this torch sees no CUDA device (a CPU build, or no GPU); "
+                         "use --device cpu")
+    return dev
+
+
 def warn_if_bf16_emulated(device: str | torch.device, what: str) -> None:
     """A RuntimeWarning when `what` is about to run bf16 matmuls that this CPU only emulates."""
     if torch.device(device).type == "cpu" and not cpu_has_native_bf16():

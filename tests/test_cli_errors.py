@@ -219,6 +219,8 @@ def test_ravl_flags_without_ravl_are_refused_not_ignored(tmp_path, capsys):
     (["reproduce", "gridworld", "--plot", "r", "--seeds", "3", "--k", "5"], "--plot does not read --k, --seeds: they"),
     (["reproduce", "gridworld", "--verdicts", "--preset", "paper"], "--verdicts does not read --preset"),
     (["reproduce", "gridworld", "--figures", "f"], "--preset demo does not read --figures"),
+    (["reproduce", "gridworld", "--pending", "--preset", "paper"], "--pending does not read --preset"),
+    (["reproduce", "gridworld", "--preset", "study", "--figures", "f"], "--preset study does not read --figures"),
     (["train", "--summarize", "--epochs", "70"], "--summarize does not read --epochs: it would be ignored"),
     (["train", "--probe", "r", "--out", "o"], "--probe does not read --out"),
     (["train", "--plot", "r", "--probe-starts", "5"], "--plot does not read --probe-starts"),

@@ -70,6 +70,7 @@ class CSVLogger:
             w.writerow(row)
 
 
-def progress(iterable=None, total: int | None = None, desc: str = "", enabled: bool = True, **kw):
-    """A tqdm bar (off when `enabled` is False or stderr is not a terminal and `enabled` is None)."""
-    return tqdm(iterable, total=total, desc=desc, disable=not enabled, dynamic_ncols=True, leave=False, **kw)
+def progress(iterable=None, total: int | None = None, desc: str = "", enabled: bool | None = True, **kw):
+    """A tqdm bar: off when `enabled` is False; with None, only where stderr is a terminal (tqdm's disable=None)."""
+    return tqdm(iterable, total=total, desc=desc, disable=None if enabled is None else not enabled,
+                dynamic_ncols=True, leave=False, **kw)

@@ -159,6 +159,24 @@ def test_probe_compares_the_critic_with_true_values(dataset, tiny_model, tmp_pat
         probe_run(train_offline(_spec("bc", tiny_model), tmp_path))
 
 
+def test_probes_name_a_run_of_the_other_command_and_a_spec_that_is_not_one(tmp_path):
+    from agents.gridworld_probe import load_run_agent
+    from agents.offline_probe import probe_run
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "spec.json").write_text("[]")
+    for probe in (probe_run, load_run_agent):
+        with pytest.raises(ValueError, match=r"spec.json holds a list, not a run's spec"):
+            probe(run)
+    (run / "spec.json").write_text(json.dumps({"agent": "sac", "k": 5}))  # a grid-world run's
+    with pytest.raises(ValueError, match=r"not an `eor train` run.*`eor reproduce gridworld --probe` reads it"):
+        probe_run(run)
+    (run / "spec.json").write_text(json.dumps({"algo": "ravl", "dataset_id": DATASET_ID}))
+    with pytest.raises(ValueError, match=r"is an `eor train` run of .*, not a grid-world run: `eor train --probe`"):
+        load_run_agent(run)
+
+
 def test_probe_cli_writes_json_only_when_every_run_was_probed(dataset, tiny_model, tmp_path, capsys):
     from eor_envs.cli import main
 

@@ -66,3 +66,12 @@ def test_offline_loop_without_env_needs_data_and_ratio_one():
         MBPO(agent, None, MBPOConfig(real_ratio=1.0))
     with pytest.raises(ValueError, match="invalid BCConfig"):
         BCConfig(obs_dim=4, act_dim=2, lr=0.0)
+
+
+@pytest.mark.parametrize("device, message", [("foo", "device must be a torch device such as 'cpu' or 'cuda'"),
+                                             ("cuda", "sees no CUDA device.*use --device cpu")])
+def test_bc_refuses_a_device_this_torch_cannot_use(device, message):
+    if device == "cuda" and torch.cuda.is_available():
+        pytest.skip("this torch sees a CUDA device")
+    with pytest.raises(ValueError, match=message):  # at the config, as SAC's, not an AssertionError in .to()
+        BCConfig(obs_dim=4, act_dim=2, device=device)

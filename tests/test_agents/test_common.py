@@ -196,3 +196,13 @@ def test_csv_logger_resume_drops_rows_after_checkpoint(tmp_path):
 def test_derive_seed_is_deterministic_and_distinct():
     assert derive_seed(1, "a", 2) == derive_seed(1, "a", 2)
     assert len({derive_seed(1, "a", e) for e in range(100)}) == 100
+
+
+def test_derive_seed_keeps_numbers_as_their_own_keys():
+    """Its documented limits (a string key counts by its first 8 bytes; trailing zero keys drop): callers pass
+    an epoch as a key of its own, as the grid world's off-grid last-epoch diagnostics do."""
+    from agents.common.seeding import derive_seed
+
+    assert derive_seed(0, "last_epoch_7") == derive_seed(0, "last_epoch_42")  # why numbers go apart
+    assert len({derive_seed(0, "last_epoch", e) for e in (7, 42, 43)}) == 3
+    assert derive_seed(0, "rollouts", 1) != derive_seed(1, "rollouts", 1)

@@ -181,6 +181,10 @@ def test_a_state_saved_on_another_device_type_loads_deterministically():
     obs = np.zeros((4, 2))
     np.testing.assert_array_equal(b.act(obs, deterministic=False), c.act(obs, deterministic=False))
     np.testing.assert_array_equal(b.act(obs), a.act(obs))  # the weights came across
+    import warnings
+    with warnings.catch_warnings():  # loaded for inspection (probes): nothing to continue, no warning
+        warnings.simplefilter("error")
+        SAC.from_state_dict(state)
 
 
 def test_alpha_first_runs_corl_order_and_differs_from_sac_order():
