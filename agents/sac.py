@@ -28,6 +28,11 @@ policy sample serves the alpha and actor losses in either order, where CORL draw
 CORL's VectorizedLinear runs kaiming_uniform_ on each [in, out] weight, whose fan is `out`: 1/sqrt(hidden), 4x
 narrower for Hopper (0.0625 vs 0.27; the later layers agree, hidden = hidden). Kept because the study's 15 archived
 `corl` runs were made this way (docs/gridworld_study.md); matching it exactly means rerunning that group.
+
+Seeding (kept for the archived runs): the policy-noise generator of seed s is seeded with s + 1, which is also
+the global seed that initialises seed s + 1's networks, so the two streams are one Mersenne Twister's (drawn as
+normals in one, uniform weights in the other). Seeds are therefore not independent in the strict sense; a fresh
+scheme (`derive_seed(seed, "policy_noise")`) would change every run's numbers.
 """
 
 from __future__ import annotations
