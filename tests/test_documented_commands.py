@@ -114,28 +114,31 @@ def _action_checks() -> dict:
     return {"train": train_cli.check_flags, "reproduce": reproduce.check_flags}
 
 
-@pytest.mark.parametrize("page, line, command", [c for c in _cases() if c.values[2].split()[1:2] in (["train"],
-                                                                                                       ["reproduce"])])
-def test_a_documented_command_gives_its_action_only_flags_it_reads(page, line, command):
-    """`eor train` and `eor reproduce` refuse a flag their action would ignore: no page may show one. Commands
-    whose placeholders do not parse (`eor train ALGO ...`) are checked for their flags' names above only."""
-    words = shlex.split(command)[1:]
-    try:
-        args = build_parser(words[:1]).parse_args(words)
-    except SystemExit:
-        pytest.skip("placeholders that do not parse")
-    _action_checks()[words[0]](args)  # SystemExit names the flag
+def _parsed_action_commands():
+    """(case, parsed args) of each documented `eor train`/`eor reproduce` command whose placeholders parse
+    (`eor train ALGO ...` does not: its flags' names are checked above only)."""
+    import contextlib
+    import io
 
-
-def test_the_action_check_sees_the_documented_commands():
-    """Most of the pages' train/reproduce commands parse (else the test above would check nothing)."""
-    checked = 0
+    out = []
     for case in _cases():
         words = shlex.split(case.values[2])[1:]
         if words[:1] in (["train"], ["reproduce"]):
             try:
-                build_parser(words[:1]).parse_args(words)
-                checked += 1
+                with contextlib.redirect_stderr(io.StringIO()):  # argparse's usage message for the others
+                    out.append((case, build_parser(words[:1]).parse_args(words)))
             except SystemExit:
                 pass
-    assert checked >= 30, checked
+    return out
+
+
+@pytest.mark.parametrize("page, line, command, args", [pytest.param(*c.values, a, id=c.id)
+                                                        for c, a in _parsed_action_commands()])
+def test_a_documented_command_gives_its_action_only_flags_it_reads(page, line, command, args):
+    """`eor train` and `eor reproduce` refuse a flag their action would ignore: no page may show one."""
+    _action_checks()[args.command](args)  # SystemExit names the flag
+
+
+def test_the_action_check_sees_the_documented_commands():
+    """Most of the pages' train/reproduce commands parse (else the test above would check nothing)."""
+    assert len(_parsed_action_commands()) >= 30
