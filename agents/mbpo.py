@@ -6,8 +6,8 @@ Each epoch:
      the transitions go into a buffer that retains the last `buffer_retain_epochs` epochs;
   2. (patch) an optional value-patch hook rewrites per-transition target values (SAC-OraclePatch);
   3. (train) `updates_per_epoch` agent updates on batches that mix offline data at ratio r: round(r B) rows of
-     each batch of B from the dataset, the rest from the rollout buffer (13 of 256 at r = 0.05, where CORL and
-     OfflineRL-Kit floor to 12: a departure kept because the archived runs used it).
+     each batch of B from the dataset, the rest from the rollout buffer (13 of 256 at r = 0.05, where OfflineRL-Kit's
+     MOPO/MOBILE trainers take int(r B) = 12: a departure kept because the archived runs used it).
 
 The loop talks to the dynamics only through the Gymnasium vector API (`reset(seed=)`, `step`,
 `info`), so the true grid world, the true MuJoCo simulator and a learned ensemble are
