@@ -199,6 +199,9 @@ def resolve_attr(spec: str):
     module, sep, attr = spec.partition(":")
     if not sep or not module or not attr:
         raise ValueError(f"policy must be 'module:attr' or an existing checkpoint file, got {spec!r}")
+    if module.startswith("."):  # importlib would raise a TypeError of its own, reported as the module's
+        raise ValueError(f"policy {spec!r}: a relative module name cannot be imported here; give the module's "
+                         "absolute name (the folder holding it on PYTHONPATH or the working directory)")
     try:
         obj = importlib.import_module(module)
     except ImportError as err:
@@ -222,6 +225,7 @@ def checked_actions(policy: Policy, obs: np.ndarray, act_dim: int) -> np.ndarray
     except Exception as err:
         raise PolicyError(f"the policy raised {_raised(err)} when called with observations of shape {obs.shape} "
                           f"({obs.dtype})") from err
+    returned = type(a).__name__  # (named as returned: a tensor is converted below)
     if hasattr(a, "detach"):  # a torch tensor returned by a plain callable
         a = a.detach().cpu()
         if a.is_floating_point():  # bfloat16 has no NumPy dtype; float64 holds every float dtype exactly
@@ -231,11 +235,13 @@ def checked_actions(policy: Policy, obs: np.ndarray, act_dim: int) -> np.ndarray
         raise ValueError(f"policy returned None, not an array of actions [n, {act_dim}] (a missing `return`?)")
     try:
         raw = np.asarray(a)
-        if raw.dtype.kind in "bcSUMmV":  # True as 1.0, a complex's dropped imaginary part, "0.5": not actions
+        # Real numbers only, as the envs take them: True as 1.0, a complex's dropped imaginary part, "0.5" (also
+        # inside an object array, which astype would parse) are not actions.
+        if raw.dtype.kind not in "iuf":
             raise TypeError(f"its dtype is {raw.dtype}; actions are real numbers")
         a = raw.astype(np.float64, copy=False)
-    except (TypeError, ValueError) as err:  # a dict, strings, ragged lists, bools, complex numbers
-        raise ValueError(f"policy returned {type(a).__name__}, not an array of actions [n, {act_dim}] ({err})") from err
+    except (TypeError, ValueError) as err:  # a dict, strings, ragged lists, bools, complex numbers, objects
+        raise ValueError(f"policy returned {returned}, not an array of actions [n, {act_dim}] ({err})") from err
     if a.shape != (len(obs), act_dim):
         raise ValueError(f"policy returned actions of shape {a.shape} for observations of shape {obs.shape}; "
                          f"expected {(len(obs), act_dim)}")

@@ -190,7 +190,10 @@ class GridWorldEnv(gym.Env):
         super().reset(seed=seed)
         if options and "states" in options:
             options = {**options, "states": batch_of_one(options["states"], (core.STATE_DIM,), 'options["states"]')}
-        obs, info = self._vec.reset(seed=seed, options=options)
+        try:
+            obs, info = self._vec.reset(seed=seed, options=options)
+        except ValueError as err:  # checked as a batch of one: say it in the single env's shapes
+            raise single_env_error(err) from None
         self._ended = False
         return obs[0], info
 

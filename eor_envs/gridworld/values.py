@@ -58,7 +58,7 @@ def policy_value(policy: Policy, states, params: GridWorldParams = DEFAULT_PARAM
         if isinstance(out, tuple):
             out, bonus = out
             total += discount * np.asarray(bonus, dtype=np.float64)
-        s = step(s, np.asarray(out, dtype=np.float64), params)
+        s = step(s, _policy_actions(out, len(s)), params)
         discount *= gamma
     return total.reshape(-1, samples).mean(axis=1)
 
@@ -83,8 +83,17 @@ def undiscounted_return(policy: Policy, starts: np.ndarray, params: GridWorldPar
     total = np.zeros(len(s))
     for _ in range(params.horizon):
         total += reward(s, params)
-        s = step(s, np.asarray(policy(s), dtype=np.float64), params)
+        s = step(s, _policy_actions(policy(s), len(s)), params)
     return total
+
+
+def _policy_actions(out, n: int) -> np.ndarray:
+    """A policy's output as float64 actions [n, 2], checked every step as the envs check theirs (a wrong shape would
+    be a bare broadcast error, NaN a silent NaN value, bools 0/1 steps)."""
+    try:
+        return validate_actions(out, n)
+    except ValueError as err:
+        raise ValueError(f"the policy returned bad actions: {err}") from None
 
 
 REFERENCE_EPISODES = 1_000_000  # episodes behind OPTIMAL_RETURN and RANDOM_RETURN

@@ -248,6 +248,13 @@ def _build(args) -> int:
 def _validate(args) -> int:
     if not args.files and not Path(args.submissions_dir).is_dir():
         _refuse(f"no submissions directory {args.submissions_dir}")
+    # A path that is not a file is the command's bad input (exit 2, before any file is checked); a file that is no
+    # valid submission is the validator's verdict on it (FAIL, exit 1), as for every other file given.
+    for path in args.files or ():
+        if not Path(path).exists():
+            _refuse(f"{path}: no such file")
+        if Path(path).is_dir():
+            _refuse(f"{path} is a directory: give submission files (or --submissions-dir DIR for a folder of them)")
     # the same rules as `build` (regular files named after their content), with reference scores checked
     files = args.files or submission_paths(Path(args.submissions_dir))
     if not files:

@@ -291,6 +291,9 @@ def test_bad_arguments_are_refused(kwargs, message):
     (lambda obs: np.ones(obs.shape, bool), "its dtype is bool; actions are real numbers"),
     (lambda obs: obs + 1j, "its dtype is complex128"),
     (lambda obs: np.full(obs.shape, "0.5"), "its dtype is <U3"),
+    (lambda obs: np.full(obs.shape, "0.5", dtype=object), "its dtype is object"),  # astype would parse "0.5"
+    (lambda obs: np.full(obs.shape, None), "its dtype is object"),  # not "non-finite"
+    (".my_agent:policy", "a relative module name cannot be imported here"),
     (np.ndarray, r"ndarray is a class, not a policy: give an instance"),
     (lambda obs: np.full(obs.shape, 1e300), "beyond the float32 range"),
     (42, "not a policy"),

@@ -301,3 +301,15 @@ def test_validate_catches_one_algorithm_spelled_two_ways_as_build_does(tmp_path,
     assert "is spelled 'RAVL' in another submission" in capsys.readouterr().err
     _write(tmp_path, file_name(b), b)
     assert main(["leaderboard", "validate", "--submissions-dir", str(tmp_path)]) == 1
+
+
+def test_validate_refuses_a_path_that_is_no_file_as_bad_input(tmp_path, submission, capsys):
+    """exit 2 and the command's error line, before any file is checked; FAIL (exit 1) is the verdict on files."""
+    from eor_envs.cli import main
+
+    good = tmp_path / file_name(submission)
+    good.write_text(json.dumps(submission))
+    for path, message in ((tmp_path / "none.json", "none.json: no such file"), (tmp_path, "is a directory")):
+        assert main(["leaderboard", "validate", str(good), str(path)]) == 2
+        out = capsys.readouterr()
+        assert "eor leaderboard validate: error: " in out.err and message in out.err and "ok" not in out.out

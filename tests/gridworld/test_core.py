@@ -165,3 +165,15 @@ def test_params_are_validated():
     for bad in (0, -1, 2.0):
         with pytest.raises(ValueError, match="samples must be"):
             values.policy_value(values.optimal_policy, np.zeros((3, 2)), samples=bad)
+
+
+@pytest.mark.parametrize("bad, message", [
+    (lambda s: s[:, :1], r"shape \[3, 2\], got \(3, 1\)"), (lambda s: np.full(s.shape, np.nan), "finite"),
+    (lambda s: s > 0, "real numbers, got dtype bool"),
+])
+def test_values_check_the_policys_actions(bad, message):
+    from eor_envs.gridworld.values import policy_value, undiscounted_return
+
+    for value in (policy_value, undiscounted_return):
+        with pytest.raises(ValueError, match=f"the policy returned bad actions: actions must .*{message}"):
+            value(bad, np.zeros((3, 2)))

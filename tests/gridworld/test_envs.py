@@ -300,3 +300,9 @@ def test_bad_constructor_arguments_are_named(make, kwargs, words):
     """int() would silently round 2.5, parse "3" and take True as 1; a bare array is not a sampler."""
     with pytest.raises(ValueError, match=words):
         make(**{"vectorization_mode": "vector_entry_point", **kwargs})
+
+
+def test_the_single_env_names_a_bad_start_state_in_its_own_shapes():
+    env = gym.make("eor/GridWorld-v0")
+    with pytest.raises(ValueError, match=r"got nan at index 0$"):  # not the batch's (0, 0)
+        env.reset(options={"states": [np.nan, 0.0]})
