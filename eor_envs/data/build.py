@@ -211,8 +211,8 @@ def _install(built: Path, final: Path, tmp_root: Path, root: Path) -> None:
         os.rename(final, old)
     try:
         os.rename(built, final)
-    except OSError:
-        if old is not None:  # put the old build back rather than leave the id with none
+    except BaseException:  # an OSError, or Ctrl-C between the renames (the caller then deletes tmp_root)
+        if old is not None and not final.exists():  # put the old build back rather than leave the id with none
             os.rename(old, final)
         raise
     # Minari lists a namespace by its namespace_metadata.json; copy any the final root lacks.

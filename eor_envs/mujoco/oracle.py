@@ -11,7 +11,8 @@ of that MjData. The oracle state is (qpos, qvel) only, so every oracle step star
 start: the state of an MjData right after `mj_resetData`, i.e. of a Gymnasium env just reset. One
 oracle step is then bit-identical to `env.reset(); env.unwrapped.set_state(qpos, qvel); env.step(a)`.
 Against a Gymnasium env that has stepped before (stale warm start), or over k consecutive
-Gymnasium steps, results differ only at the solver's tolerance (measured <= 2e-10 over 5 steps; docs/mujoco.md).
+Gymnasium steps, results differ only at the solver's tolerance (measured <= 2e-10 over 5 steps on synthetic
+states; on a real dataset's transitions 3 of 100,061 differ by more than 1e-12, at most 1.2e-7: docs/mujoco.md).
 
 Divergence. On NaN/inf/huge qpos, qvel or qacc MuJoCo prints a warning and silently *resets* the
 simulation to qpos0 (Gymnasium then returns a healthy-looking state). The oracle starts each step at
@@ -150,6 +151,12 @@ class MujocoOracleDynamics:
         t, n = self.task, len(states)
         if self._pool is None:
             raise gym.error.ClosedEnvironmentError("the oracle dynamics were closed")
+        # mujoco.rollout runs with skip_checks=True: a bad shape would reach C, and an empty batch crashes it
+        if np.shape(states) != (n, t.nq + t.nv) or np.shape(actions) != (n, t.act_dim):
+            raise ValueError(f"{t.name}: simulate needs states [n, {t.nq + t.nv}] and actions [n, {t.act_dim}] of "
+                             f"one n, got {np.shape(states)} and {np.shape(actions)}")
+        if n == 0:
+            return np.empty((0, t.nq + t.nv)), np.zeros(0, dtype=bool)
         init = np.empty((n, self._nstate))
         init[:] = self._template
         init[:, 0] = _START_TIME

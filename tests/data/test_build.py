@@ -139,7 +139,8 @@ def test_unknown_ids_are_rejected():
         load_transitions("D4RL/hopper/medium-v0")
 
 
-def test_a_failed_install_puts_the_old_build_back(tmp_path, monkeypatch):
+@pytest.mark.parametrize("error", [OSError("disk full"), KeyboardInterrupt()])
+def test_a_failed_install_puts_the_old_build_back(tmp_path, monkeypatch, error):
     import os
 
     from eor_envs.data import build
@@ -153,10 +154,10 @@ def test_a_failed_install_puts_the_old_build_back(tmp_path, monkeypatch):
 
     def failing(src, dst):
         if os.fspath(src) == os.fspath(built):
-            raise OSError("disk full")
+            raise error  # (Ctrl-C between the two renames: the caller's finally then deletes tmp_root)
         return real(src, dst)
 
     monkeypatch.setattr(build.os, "rename", failing)
-    with pytest.raises(OSError, match="disk full"):
+    with pytest.raises(type(error)):
         build._install(built, final, tmp_root, root)
     assert (final / "old.txt").read_text() == "old"

@@ -200,3 +200,15 @@ def test_actions_whose_control_cost_overflows_are_refused():
     _, rew, *_ = env.step(np.array([[1e3, 0, 0], [0, 0, 0]], np.float32))  # large but finite: v5's cost
     assert np.isfinite(rew).all()
     env.close()
+
+
+def test_the_batched_dynamics_step_an_empty_batch_and_refuse_mismatched_shapes():
+    """mujoco.rollout runs with skip_checks: an empty batch crashed the interpreter, a [1, 3] action broadcast."""
+    dyn = MujocoOracleDynamics("hopper", num_threads=1)
+    try:
+        nxt, rew, term, info = dyn.step(np.zeros((0, 12)), np.zeros((0, 3), np.float32))
+        assert nxt.shape == (0, 12) and rew.shape == term.shape == info["diverged"].shape == (0,)
+        with pytest.raises(ValueError, match=r"states \[n, 12\] and actions \[n, 3\] of one n, got \(5, 12\) and"):
+            dyn.step(np.zeros((5, 12)), np.zeros((1, 3)))
+    finally:
+        dyn.close()
