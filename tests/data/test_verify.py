@@ -137,6 +137,44 @@ def test_content_beyond_rounding_or_other_episode_ends_fail_naming_what(recorded
     assert "non-float arrays" in str(verify_dataset(recorded))
 
 
+@pytest.mark.parametrize("change", ["negate the largest episode's rewards", "reverse episode_1's observations",
+                                    "swap two episodes' actions"])
+def test_content_with_the_same_magnitudes_in_another_sign_or_order_fails(recorded, change):
+    """sum |x| and sum x^2 alone cannot see these (review, 2026-12-22): the signed and position-weighted sums can."""
+    import h5py
+
+    (dataset_path(recorded) / BUILD_RECORD).unlink()
+    with h5py.File(dataset_path(recorded) / "data" / "main_data.hdf5", "r+") as f:
+        if change.startswith("negate"):  # (far from the goal rewards are ~1e-20: below any relative tolerance)
+            ep = max((k for k in f if k.startswith("episode_")), key=lambda k: f[k]["rewards"][()].sum())
+            f[f"{ep}/rewards"][...] = -f[f"{ep}/rewards"][()]
+        elif change.startswith("reverse"):
+            f["episode_1/observations"][...] = f["episode_1/observations"][()][::-1]
+        else:
+            a, b = f["episode_0/actions"][()], f["episode_1/actions"][()]
+            f["episode_0/actions"][...], f["episode_1/actions"][...] = b, a
+    result = verify_dataset(recorded)
+    assert not result.ok and "content differs" in str(result), change
+
+
+def test_a_fingerprint_recorded_before_the_signed_sums_is_compared_on_what_it_holds():
+    from eor_envs.fingerprint import Fingerprint, compare_fingerprints
+
+    def fp(x):
+        f = Fingerprint()
+        f.add_array("x", x)
+        return f.result()
+
+    x = np.random.default_rng(0).normal(size=1000)
+    assert len(fp(x)["floats"]["x"]) == 4
+    old = {"exact": fp(x)["exact"], "floats": {"x": fp(x)["floats"]["x"][:2]}}  # a manifest entry from before
+    assert compare_fingerprints(old, fp(x), "d") == [] and compare_fingerprints(old, fp(-x), "d") == []  # (weak)
+    assert compare_fingerprints(fp(x), fp(-x), "d") and compare_fingerprints(fp(x), fp(x[::-1]), "d")
+    assert compare_fingerprints(fp(x), fp(x * (1 + 1e-12)), "d") == []  # another CPU's rounding
+    centred = x - x.mean()  # sum x ~ 1e-14: compared against sum |x|, rounding still passes
+    assert compare_fingerprints(fp(centred), fp(centred * (1 + 1e-12)), "d") == []
+
+
 def test_an_entry_without_content_accepts_only_bit_identical_files(recorded):
     entry = load_manifest()["datasets"][recorded]
     del entry["content"]
