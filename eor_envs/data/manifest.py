@@ -125,6 +125,26 @@ def record_other_build(dataset_id: str, build: dict) -> None:
     record_entry(dataset_id, entry)
 
 
+def refresh_content(dataset_id: str, root: Path | None = None) -> str:
+    """(maintainers) Recompute the content fingerprint of the manifest's build that the local build of `dataset_id`
+    equals byte for byte, in the current fingerprint's form (fingerprints recorded before 2026-12-22 lack the
+    signed sums), and record it. Only a bit-identical build is refreshed, so the fingerprint is that build's.
+    Returns which build was refreshed; ValueError if none matches."""
+    path = dataset_path(dataset_id, root)
+    entry = load_manifest()["datasets"].get(dataset_id)
+    if entry is None:
+        raise ValueError(f"{dataset_id} has no manifest entry")
+    sha = checksum_dir(path)
+    builds = [entry, *entry.get("other_builds", [])]
+    i = next((i for i, b in enumerate(builds) if not compare_checksums(b["sha256"], sha)), None)
+    if i is None:
+        raise ValueError(f"{path} is bit-identical to none of the manifest's builds of {dataset_id}: its content "
+                         "fingerprint would not be theirs")
+    builds[i]["content"] = content_fingerprint(path / MAIN_FILE)
+    record_entry(dataset_id, entry)
+    return "the entry's build" if i == 0 else f"other build {i}"
+
+
 def load_manifest() -> dict:
     path = manifest_path()
     if not path.is_file():

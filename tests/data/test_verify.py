@@ -175,6 +175,20 @@ def test_a_fingerprint_recorded_before_the_signed_sums_is_compared_on_what_it_ho
     assert compare_fingerprints(fp(centred), fp(centred * (1 + 1e-12)), "d") == []
 
 
+def test_refresh_content_records_the_current_fingerprint_for_a_bit_identical_build_only(recorded):
+    from eor_envs.data.manifest import refresh_content
+
+    entry = load_manifest()["datasets"][recorded]
+    full = entry["content"]
+    entry["content"] = {**full, "floats": {k: v[:2] for k, v in full["floats"].items()}}  # as recorded before
+    record_entry(recorded, entry)
+    assert refresh_content(recorded) == "the entry's build"
+    assert load_manifest()["datasets"][recorded]["content"] == full
+    _nudge_one_reward(recorded)
+    with pytest.raises(ValueError, match="bit-identical to none of the manifest's builds"):
+        refresh_content(recorded)
+
+
 def test_an_entry_without_content_accepts_only_bit_identical_files(recorded):
     entry = load_manifest()["datasets"][recorded]
     del entry["content"]
