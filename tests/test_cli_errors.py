@@ -95,8 +95,9 @@ def test_paths_are_checked_before_the_work(tmp_path, capsys):
     assert "no submissions directory" in capsys.readouterr().err
     assert main(["leaderboard", "validate", "--submissions-dir", str(tmp_path / "adir")]) == 0
     assert "nothing to validate" in capsys.readouterr().out
-    assert main(["leaderboard", "validate", "--submissions-dir", str(tmp_path / "adir"), str(tmp_path / "n.json")]) == 1
-    assert "n.json: no such file" in capsys.readouterr().err
+    # a path that is no file is the command's bad input (exit 2), not a validator's FAIL (exit 1)
+    assert main(["leaderboard", "validate", "--submissions-dir", str(tmp_path / "adir"), str(tmp_path / "n.json")]) == 2
+    assert "eor leaderboard validate: error: " in (err := capsys.readouterr().err) and "n.json: no such file" in err
 
 
 def test_the_argument_types():
