@@ -60,11 +60,8 @@ class TrainConfig:
         check_count(self.seed, "TrainConfig.seed", minimum=0)
         if self.max_epochs is not None:
             check_count(self.max_epochs, "TrainConfig.max_epochs")
-        if not 0.0 < self.holdout_fraction < 1.0 or self.max_holdout < 1:
-            raise ValueError(f"holdout_fraction must be in (0, 1) and max_holdout >= 1, got "
-                             f"{self.holdout_fraction}, {self.max_holdout}")
-        if self.max_epochs is not None and self.max_epochs < 1:
-            raise ValueError(f"max_epochs must be None or >= 1, got {self.max_epochs}")
+        check_number(self.holdout_fraction, "TrainConfig.holdout_fraction", low=0.0, high=1.0, open_low=True,
+                     open_high=True)
         if not 1 <= self.num_elites <= self.num_members:
             raise ValueError(f"need 1 <= num_elites <= num_members, got {self.num_elites} elites of "
                              f"{self.num_members} members")
